@@ -27,6 +27,7 @@ def main():
     ap.add_argument("--K", type=float, default=16.0)
     ap.add_argument("--width", type=float, default=0.1, help="slice width [m]")
     ap.add_argument("--t", type=float, default=0.2, help="simulated seconds timed after 0.05 s of start-up")
+    ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="where the particles are computed")
     ap.add_argument("--json", help="write the result here")
     args = ap.parse_args()
     full = load_embedded("paper_pseudo2d")
@@ -36,6 +37,7 @@ def main():
         "domain": full.domain.model_copy(update={"lx": args.width}),
         "gas": full.gas.model_copy(update={"nx": nx}),
         "similarity": full.similarity.model_copy(update={"K": args.K}),
+        "device": args.device,
     })
     scaled = scale(case)
     t0 = time.perf_counter()
@@ -74,7 +76,7 @@ def main():
             "gas_from_full_grid_step": gas_step_full * gas_steps_per_s,
         },
         "gas_step_full_grid_s": gas_step_full,
-        "threads": numba.get_num_threads(), "python": platform.python_version(), "numba": numba.__version__,
+        "device": args.device, "threads": numba.get_num_threads(), "python": platform.python_version(), "numba": numba.__version__,
         "date": time.strftime("%Y-%m-%d"),
     }
     print(json.dumps(result, indent=2))

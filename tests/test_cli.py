@@ -175,3 +175,27 @@ def test_end_to_end_in_a_subprocess(tmp_path, tables, words):
 def test_cases_lists_the_embedded_cases(capsys):
     rc, out, _ = cli(capsys, "cases")
     assert rc == 0 and "tsuji_small (default):" in out
+
+
+def test_set_overrides_a_case_value_and_is_validated(tmp_path, capsys):
+    """--set changes one value (TOML syntax) and goes through the same validation as the file."""
+    import json
+
+    path = write(tmp_path, case_dict())
+    rc, out, _ = cli(capsys, "scale", path, "--K", 2, "--json")
+    base = json.loads(out)["quantities"]
+    rc, out, _ = cli(capsys, "scale", path, "--K", 2, "--json", "--set", "contact.stiffness=3200",
+                     "--set", "time.steps_per_contact=10")
+    assert rc == 0
+    q = json.loads(out)["quantities"]
+    # t_c ~ k^-1/2: four times the spring halves the contact; ten steps per contact instead of twenty
+    assert q["contact_duration"]["virtual"] == pytest.approx(0.5 * base["contact_duration"]["virtual"], rel=1e-3)
+    assert q["dt"]["virtual"] == pytest.approx(q["contact_duration"]["virtual"] / 10, rel=1e-3)
+    assert q["dt"]["note"] == "t_c/10"
+    for setting, words in (("contact.stifness=3", ("contact.stifness", "did you mean 'contact.stiffness'")),
+                           ("time.steps_per_contact=2", ("time.steps_per_contact = 2", ">= 5")),
+                           ("stiffness", ("--set stiffness: expected TABLE.KEY=VALUE",))):
+        rc, _, err = cli(capsys, "run", path, "--set", setting, "-o", tmp_path / "run")
+        assert rc == 2
+        assert_one_line(err, *words)
+    assert not (tmp_path / "run").exists()

@@ -44,15 +44,28 @@ def _settled_bed(n: int, progress: bool) -> np.ndarray:
     return pos
 
 
-def bench_dem(n: int = 100_000, steps: int = 500, progress: bool = False) -> dict:
-    """Particle-steps per second and bytes per particle of the DEM on the settled slab bed."""
+def bench_dem(n: int = 100_000, steps: int = 500, progress: bool = False, device: str = "cpu") -> dict:
+    """Particle-steps per second and bytes per particle of the DEM on the settled slab bed.
+
+    ``device`` "cuda" times :class:`fluidbed.cuda.dem.CudaDEMSystem` (the bed is settled on the CPU).
+    """
+    system_class = DEMSystem
+    where = f"{numba.get_num_threads()} threads"
+    if device == "cuda":
+        from .cuda import check_available
+        from .cuda.dem import CudaDEMSystem
+
+        where = check_available()
+        system_class = CudaDEMSystem
     pos = _settled_bed(n, progress)
-    system = DEMSystem(np.array(BENCH_BOX), pos, 0.5 * BENCH_D, BENCH_RHO, contact=ContactParameters(),
-                       skin=BENCH_SKIN, dt=BENCH_DT)
+    system = system_class(np.array(BENCH_BOX), pos, 0.5 * BENCH_D, BENCH_RHO, contact=ContactParameters(),
+                          skin=BENCH_SKIN, dt=BENCH_DT)
     system.step(20)  # compile and warm the caches
+    system.synchronize()
     rebuilds = system.n_rebuilds
     t0 = time.perf_counter()
     system.step(steps)
+    system.synchronize()
     elapsed = time.perf_counter() - t0
     return {
         "n_particles": int(system.n),
@@ -61,8 +74,8 @@ def bench_dem(n: int = 100_000, steps: int = 500, progress: bool = False) -> dic
         "particle_steps_per_s": system.n * steps / elapsed,
         "bytes_per_particle": system.bytes_per_particle(),
         "rebuilds": int(system.n_rebuilds - rebuilds),
-        "pairs_per_particle": system.neighbor.shape[0] / system.n,
-        "threads": numba.get_num_threads(),
+        "device": device,
+        "ran_on": where,
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "numba": numba.__version__,

@@ -144,7 +144,11 @@ class Gas(_Table):
 
 class Time(_Table):
     t_end: float = Field(1.0, gt=0.0, le=1.0e6, description="simulated time [s]")
-    dt: float | None = Field(None, gt=0.0, le=1.0, description="DEM time step [s]; default t_c / 20 (at most t_c / 5)")
+    dt: float | None = Field(None, gt=0.0, le=1.0,
+                             description="DEM time step [s]; default t_c / steps_per_contact (at most t_c / 5)")
+    steps_per_contact: float = Field(20.0, ge=5.0, le=1000.0,
+                                     description="DEM steps per contact duration t_c when dt is not given [-] "
+                                                 "(physics.md: 10 ... 20)")
     frame_interval: float = Field(0.01, gt=0.0, le=1.0e6, description="interval between gas frames [s]")
     particle_frame_interval: float = Field(0.1, gt=0.0, le=1.0e6, description="interval between particle frames [s]")
     settle_time: float = Field(0.3, ge=0.0, le=1.0e4, description="DEM-only settling after the filling [s]")
@@ -168,6 +172,8 @@ class Case(_Table):
 
     name: str = Field("case", min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.\-]+$")
     description: str = ""
+    device: Literal["cpu", "cuda"] = Field("cpu", description="where the particles are computed: cpu (numba "
+                                           "threads) or cuda (an NVIDIA GPU, fluidbed.cuda)")
     domain: Domain
     particles: Particles
     contact: Contact = Contact()

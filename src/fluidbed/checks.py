@@ -33,8 +33,11 @@ def lattice_capacity(box, d_max: float) -> tuple[int, int]:
     lx, ly, lz = (float(v) for v in box)
     nx, ny = lattice_columns(lx, ly, d_max)
     layers = int(lz // (LATTICE_SPACING * d_max))
+    # the floor division and lattice_fill's product round differently: settle on the product's answer
     while layers > 0 and lattice_height(layers, d_max) > lz:
         layers -= 1
+    while lattice_height(layers + 1, d_max) <= lz:
+        layers += 1
     return nx * ny, layers
 
 
@@ -72,9 +75,7 @@ def _check_fit(scaled) -> None:
 
 
 def _check_dt(scaled) -> None:
-    from .similarity import STEPS_PER_CONTACT
-
-    t_c = scaled.dt_default * STEPS_PER_CONTACT  # contact duration of the smallest virtual pair
+    t_c = scaled.contact_duration_min
     if not (math.isfinite(t_c) and t_c > 0.0 and t_c * 1.0e12 > scaled.case.time.t_end):
         p = scaled.case.particles
         raise CaseError(f"particles.diameter = {p.diameter}: the contact duration of the virtual particles, "
@@ -91,9 +92,15 @@ def preflight(case: Case, K: float | None = None):
     """Scale ``case`` (at ``K``, default its similarity.K) and check it can run; returns the ScaledCase.
 
     Raises :class:`CaseError` (one line per problem) for a time step above t_c/5 or particles
-    that do not fit the domain; never anything else for a validated case.
+    that do not fit the domain, and :class:`fluidbed.cuda.CudaUnavailable` for ``device = "cuda"``
+    where no GPU can run it; never anything else for a validated case.
     """
     from .similarity import scale
+
+    if case.device == "cuda":
+        from .cuda import check_available
+
+        check_available()
 
     try:
         scaled = scale(case, K=K)

@@ -27,18 +27,45 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL_BASE = 128
 
 
-def _case(spec, K=None):
-    from .case import CaseError, resolve_case
+def _override(data: dict, setting: str) -> None:
+    """Apply one ``--set TABLE.KEY=VALUE`` to the case dictionary ``data`` (VALUE read as TOML)."""
+    import tomllib
+
+    from .case import CaseError
+
+    key, sep, text = setting.partition("=")
+    path = [part.strip() for part in key.split(".")]
+    if not sep or len(path) < 2 or not all(path):
+        raise CaseError(f"--set {setting}: expected TABLE.KEY=VALUE, e.g. --set contact.stiffness=1600")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()  # a bare word, e.g. --set gas.drag=beetstra
+    table = data
+    for part in path[:-1]:
+        table = table.setdefault(part, {})
+        if not isinstance(table, dict):
+            raise CaseError(f"--set {setting}: {part} is not a table")
+    table[path[-1]] = value
+
+
+def _case(spec, K=None, settings=(), device=None):
+    """The case ``spec`` (file or embedded name) with ``--K``, ``--set`` and ``--device`` overrides, re-validated."""
+    from .case import CaseError, case_from_dict, resolve_case
 
     case = resolve_case(spec)
+    if K is None and not settings and device is None:
+        return case
+    if K is not None and not 1.0 <= K <= 1000.0:  # also catches nan
+        raise CaseError(f"--K = {K}: out of range (allowed: a number >= 1 and <= 1000)")
+    data = json.loads(case.model_dump_json())
     if K is not None:
-        if not 1.0 <= K <= 1000.0:  # also catches nan
-            raise CaseError(f"--K = {K}: out of range (allowed: a number >= 1 and <= 1000)")
-        case = case.model_copy(update={"similarity": case.similarity.model_copy(update={"K": K})})
-        from .case import case_from_dict
-
-        case = case_from_dict(json.loads(case.model_dump_json()))  # re-validate with the new K
-    return case
+        data["similarity"]["K"] = K
+    for setting in settings:
+        _override(data, setting)
+    if device is not None:
+        data["device"] = device
+    return case_from_dict(data)
 
 
 def cmd_run(args) -> int:
@@ -47,14 +74,16 @@ def cmd_run(args) -> int:
 
     figures = not args.no_figures
     if args.resume:
-        for given, flag in ((args.case, "a case"), (args.K, "--K"), (args.output, "--output")):
+        for given, flag in ((args.case, "a case"), (args.K, "--K"), (args.output, "--output"),
+                            (args.set or None, "--set")):
             if given is not None:
                 raise CaseError(f"--resume: {flag} cannot be given with --resume (the run folder holds its case; "
-                                "allowed with --resume: --t-end, --quiet, --no-figures)")
+                                "allowed with --resume: --t-end, --device, --quiet, --no-figures)")
         outdir = Path(args.resume)
-        summary = resume_run(outdir, t_end=args.t_end, progress=not args.quiet, figures=figures)
+        summary = resume_run(outdir, t_end=args.t_end, progress=not args.quiet, figures=figures,
+                             device=args.device)
     else:
-        case = _case(args.case, args.K)
+        case = _case(args.case, args.K, args.set, args.device)
         outdir = Path(args.output) if args.output else default_outdir(case)
         summary = run_case(case, outdir, t_end=args.t_end, progress=not args.quiet, figures=figures)
     print(f"run folder: {outdir}")
@@ -85,7 +114,7 @@ def cmd_cases(args) -> int:
 def cmd_scale(args) -> int:
     from .similarity import format_report, report, scale
 
-    case = _case(args.case)
+    case = _case(args.case, settings=args.set)
     rep = report(scale(case, K=args.K, method=args.method))
     print(json.dumps(rep, indent=2) if args.json else format_report(rep))
     return EXIT_OK
@@ -94,7 +123,7 @@ def cmd_scale(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import bench_dem
 
-    result = bench_dem(n=args.n, steps=args.steps, progress=not args.json)
+    result = bench_dem(n=args.n, steps=args.steps, progress=not args.json, device=args.device)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -125,6 +154,39 @@ def cmd_validate_similarity(args) -> int:
     return EXIT_OK if results["all_pass"] else EXIT_FAILED
 
 
+def cmd_validate_paper(args) -> int:
+    import shlex
+    import signal
+
+    from .validate_paper import CASE_NAME, T_START, validate_paper
+
+    case = _case(CASE_NAME, args.K, args.set, args.device)
+    K = case.similarity.K
+    run_dir = Path(args.runs or f"runs/paper/K{K:g}")
+    out_dir = Path(args.output or f"docs/validation/paper/K{K:g}")
+    command = "fluidbed validate paper " + shlex.join(sys.argv[3:]) if sys.argv[1:3] == ["validate", "paper"] else None
+    t_start = T_START if args.t_start is None else args.t_start
+    results = validate_paper(case, run_dir, out_dir, t_end=args.t_end, t_start=t_start, analyze_only=args.analyze_only,
+                             overrides=args.set, command=command, progress=not args.quiet)
+    run = results["run"]
+    if run["stopped_by"]:
+        print(f"fluidbed: stopped by a signal ({run['stopped_by']}) at t = {run['time']:.6g} s; run the same "
+              "command again to continue", file=sys.stderr)
+        return EXIT_SIGNAL_BASE + int(getattr(signal, run["stopped_by"], signal.SIGINT))
+    print(f"run folder: {run_dir} (t = {run['time']:.6g} s); report: {out_dir / 'README.md'}")
+    for thr, rows in results["table3"].items():
+        for r in rows:
+            value = "-" if r["value"] is None else f"{r['value']:.4g}"
+            error = "" if r["error_percent"] is None else f" ({r['error_percent']:+.1f} % vs {r['experiment']:g})"
+            print(f"  eps >= {thr}: {r['label']:22s} {value} {r['unit']}{error}, n = {r['count']}")
+    return EXIT_OK
+
+
+def _add_set_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   help="override one case value (TOML syntax), e.g. --set contact.stiffness=1600; repeatable")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fluidbed", description="CFD-DEM simulation of gas-solid fluidized beds "
                                      "with the similarity law (virtual particles K times larger).")
@@ -135,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="output folder (default: a new folder named after the case)")
     p.add_argument("--t-end", type=float, help="simulated time to run to [s] (default: the case's time.t_end)")
     p.add_argument("--K", type=float, help="similarity scale factor (overrides the case's similarity.K)")
+    _add_set_argument(p)
+    p.add_argument("--device", choices=["cpu", "cuda"],
+                   help="where the particles are computed (overrides the case's device; cuda needs an NVIDIA GPU)")
     p.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN from its checkpoint")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures at the end")
@@ -148,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--K", type=float, required=True, help="scale factor d_virtual / d_real")
     p.add_argument("--method", choices=["fluid", "drag"], help="'fluid' (the paper's law, default) or 'drag' (coarse grain)")
     p.add_argument("--json", action="store_true", help="print one JSON object with SI values")
+    _add_set_argument(p)
     p.set_defaults(func=cmd_scale)
 
     p = sub.add_parser("bench", help="benchmarks")
@@ -155,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = bsub.add_parser("dem", help="time the settled slab bed of shared/bench/lammps (d = 4.64 mm, dt = 5e-5 s)")
     b.add_argument("--n", type=int, default=100_000, help="number of particles")
     b.add_argument("--steps", type=int, default=500, help="timed steps")
+    b.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="where the DEM runs")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=cmd_bench)
 
@@ -174,6 +241,21 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--benchmark", help="also write the timing table to this Markdown file")
     v.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     v.set_defaults(func=cmd_validate_similarity)
+    v = vsub.add_parser("paper", help="the paper's pseudo-2-D bed: run (resumably), bubble statistics against "
+                        "Table 3, cost against Table 2")
+    v.add_argument("--K", type=float, help="similarity scale factor (default: the case's, 16)")
+    v.add_argument("--t-end", type=float, help="simulated time to run to [s] (default: the case's time.t_end); "
+                   "a longer one continues the run")
+    _add_set_argument(v)
+    v.add_argument("--t-start", type=float, help="start-up transient left out of the analysis [s] "
+                   "(default 5)")
+    v.add_argument("--runs", metavar="RUN", help="the run folder (default: runs/paper/K{K})")
+    v.add_argument("-o", "--output", help="report folder (default: docs/validation/paper/K{K})")
+    v.add_argument("--analyze-only", action="store_true", help="do not run: analyse the run folder as it is")
+    v.add_argument("--device", choices=["cpu", "cuda"], help="where the particles are computed (a run can change "
+                   "device when it is continued)")
+    v.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    v.set_defaults(func=cmd_validate_paper)
 
     from .sweep import add_sweep_arguments
 

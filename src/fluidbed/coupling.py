@@ -36,45 +36,114 @@ from .gas.void_fraction import (
     void_fraction,
 )
 
-__all__ = ["GasCoupling", "particle_drag_coefficients", "apply_gas_forces"]
+__all__ = ["GasCoupling", "CpuParticles", "particle_drag_coefficient", "particle_drag_coefficients", "gas_force",
+           "apply_gas_forces"]
 
 
-@njit(parallel=True, cache=True)
-def particle_drag_coefficients(law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu, out):
-    """c_i = beta(eps, |u - v|, d_drag)/(1 - eps) V_p,i [kg/s] (paper eq. 10 without the (u - v)).
+@njit(cache=True, inline="always")
+def particle_drag_coefficient(i, law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu):
+    """c_i = beta(eps, |u - v|, d_drag)/(1 - eps) V_p,i [kg/s] of particle i (paper eq. 10 without the (u - v)).
 
     u_p (N, 2) is the gas velocity (x, z) at the particle; the slip uses the x and z
     components (the 2-D gas has no y velocity, so the particle's y velocity counts as slip too).
     ``drag_diameter_factor`` = d_drag / d (1 for the paper's law, 1/K for coarse graining).
+    Shared by the CPU loop and the GPU kernel.
     """
+    sx = u_p[i, 0] - vel[i, 0]
+    sy = -vel[i, 1]
+    sz = u_p[i, 1] - vel[i, 2]
+    slip = math.sqrt(sx * sx + sy * sy + sz * sz)
+    r = radius[i]
+    volume = 4.0 / 3.0 * math.pi * r * r * r
+    d_drag = 2.0 * r * drag_diameter_factor
+    return drag_coefficient_per_volume(law_code, eps_p[i], slip, d_drag, rho_f, mu) * volume
+
+
+@njit(parallel=True, cache=True)
+def particle_drag_coefficients(law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu, out):
+    """:func:`particle_drag_coefficient` of every particle into ``out`` [kg/s]."""
     for i in prange(eps_p.shape[0]):
-        sx = u_p[i, 0] - vel[i, 0]
-        sy = -vel[i, 1]
-        sz = u_p[i, 1] - vel[i, 2]
-        slip = math.sqrt(sx * sx + sy * sy + sz * sz)
-        r = radius[i]
-        volume = 4.0 / 3.0 * math.pi * r * r * r
-        d_drag = 2.0 * r * drag_diameter_factor
-        out[i] = drag_coefficient_per_volume(law_code, eps_p[i], slip, d_drag, rho_f, mu) * volume
+        out[i] = particle_drag_coefficient(i, law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu)
+
+
+@njit(cache=True, inline="always")
+def gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse):
+    """F_i = c_i (u_p - v_i) + F_p,i into ``external_force[i]``; the drag part times dt added to ``impulse[i]``.
+
+    Force [N], impulse [N s]. The gas has no y velocity: the y drag is -c_i v_y. Shared by both backends.
+    """
+    c = coef[i]
+    fx = c * (u_p[i, 0] - vel[i, 0])
+    fy = -c * vel[i, 1]
+    fz = c * (u_p[i, 1] - vel[i, 2])
+    external_force[i, 0] = fx + pressure_force[i, 0]
+    external_force[i, 1] = fy
+    external_force[i, 2] = fz + pressure_force[i, 1]
+    impulse[i, 0] += fx * dt
+    impulse[i, 1] += fy * dt
+    impulse[i, 2] += fz * dt
 
 
 @njit(parallel=True, cache=True)
 def apply_gas_forces(coef, u_p, pressure_force, vel, dt, external_force, impulse):
-    """F_i = c_i (u_p - v_i) + F_p,i into ``external_force``; the drag part times dt added to ``impulse``.
-
-    Force [N], impulse [N s]. The gas has no y velocity: the y drag is -c_i v_y.
-    """
+    """:func:`gas_force` for every particle."""
     for i in prange(coef.shape[0]):
-        c = coef[i]
-        fx = c * (u_p[i, 0] - vel[i, 0])
-        fy = -c * vel[i, 1]
-        fz = c * (u_p[i, 1] - vel[i, 2])
-        external_force[i, 0] = fx + pressure_force[i, 0]
-        external_force[i, 1] = fy
-        external_force[i, 2] = fz + pressure_force[i, 1]
-        impulse[i, 0] += fx * dt
-        impulse[i, 1] += fy * dt
-        impulse[i, 2] += fz * dt
+        gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse)
+
+
+class CpuParticles:
+    """The particle side of the coupling on the CPU: per-particle arrays attached to the DEM system
+    (permuted with it at each rebuild) and the grid mappings of :mod:`fluidbed.gas.void_fraction`.
+
+    :class:`fluidbed.cuda.coupling.CudaParticles` is the same interface on the GPU. Per-particle
+    arrays are whatever the backend holds (NumPy here); grid fields are always NumPy.
+    """
+
+    def __init__(self, dem: DEMSystem, grid: Grid2D):
+        self.dem = dem
+        self.grid = grid
+
+    def array(self, name: str, shape: tuple[int, ...]):
+        """A zeroed per-particle array of ``shape`` (first axis N) that follows the particles."""
+        return self.dem.attach(name, np.zeros(shape))
+
+    def void_fraction(self, eps_min: float) -> np.ndarray:
+        return void_fraction(self.dem.pos, self.dem.radius, self.grid, eps_min)
+
+    def cells_to_particles(self, field: np.ndarray, out) -> None:
+        """out (N,) = the cell-centred field at the particles (bilinear)."""
+        out[:] = interpolate_cells_to_particles(field, self.dem.pos, self.grid)
+
+    def faces_to_particles(self, u: np.ndarray, w: np.ndarray, out, scale_by_volume: bool = False,
+                           divide_by=None) -> None:
+        """out (N, 2) = the face fields at the particles, times V_p if ``scale_by_volume``, / ``divide_by``."""
+        out[:] = interpolate_faces_to_particles(u, w, self.dem.pos, self.grid)
+        if scale_by_volume:
+            out *= (4.0 / 3.0 * np.pi * self.dem.radius**3)[:, None]
+        if divide_by is not None:
+            out /= divide_by[:, None]
+
+    def drag_coefficients(self, law, eps_p, u_p, factor, rho_f, mu, out) -> None:
+        particle_drag_coefficients(law, eps_p, u_p, self.dem.vel, self.dem.radius, factor, rho_f, mu, out)
+
+    def spread_drag(self, coef):
+        """(B_u, B_w, (B v)_u, (B v)_w): sum of w c and w c v over the particles onto the faces [kg/s, N]."""
+        dem, grid = self.dem, self.grid
+        b_u, b_w = spread_particles_to_faces(coef, coef, dem.pos, grid)
+        bv_u, bv_w = spread_particles_to_faces(coef * dem.vel[:, 0], coef * dem.vel[:, 2], dem.pos, grid)
+        return b_u, b_w, bv_u, bv_w
+
+    def spread_impulse(self, impulse):
+        """(x on the x-faces, z on the z-faces) of the per-particle impulse [N s], and its total (3,)."""
+        got_u, got_w = spread_particles_to_faces(impulse[:, 0], impulse[:, 2], self.dem.pos, self.grid)
+        return got_u, got_w, impulse.sum(axis=0)
+
+    def zero(self, array) -> None:
+        array[:] = 0.0
+
+    def gas_forces(self, coef, u_p, pressure_force, impulse) -> None:
+        dem = self.dem
+        apply_gas_forces(coef, u_p, pressure_force, dem.vel, dem.dt, dem.external_force, impulse)
 
 
 class GasCoupling:
@@ -97,10 +166,17 @@ class GasCoupling:
         self.coupling_interval = int(coupling_interval)
         self.max_substeps = int(max_substeps)
         n = dem.n
-        self.coef = dem.attach("drag_coefficient", np.zeros(n))
-        self.u_p = dem.attach("gas_velocity", np.zeros((n, 2)))
-        self.pressure_force = dem.attach("pressure_force", np.zeros((n, 2)))
-        self.impulse = dem.attach("drag_impulse", np.zeros((n, 3)))
+        if dem.device == "cuda":
+            from .cuda.coupling import CudaParticles
+
+            self.particles = CudaParticles(dem, grid)
+        else:
+            self.particles = CpuParticles(dem, grid)
+        self.coef = self.particles.array("drag_coefficient", (n,))
+        self.eps_p = self.particles.array("void_fraction", (n,))
+        self.u_p = self.particles.array("gas_velocity", (n, 2))
+        self.pressure_force = self.particles.array("pressure_force", (n, 2))
+        self.impulse = self.particles.array("drag_impulse", (n, 3))
         shape_u, shape_w = (grid.nx + 1, grid.nz), (grid.nx, grid.nz + 1)
         self.correction_u = np.zeros(shape_u)  # pending drag momentum for the gas [N s] per face
         self.correction_w = np.zeros(shape_w)
@@ -108,7 +184,7 @@ class GasCoupling:
         self.exchanged_gas = np.zeros(2)  # cumulative drag momentum given to the gas [N s] (x, z)
         self.exchanged_boundaries = np.zeros(2)  # taken by the fixed-velocity faces [N s] (x, z)
         self.y_drag_impulse = 0.0
-        self.solver.eps = void_fraction(dem.pos, dem.radius, grid, self.eps_min)
+        self.solver.eps = self.particles.void_fraction(self.eps_min)
         self.timing = {"coupling": 0.0, "gas": 0.0, "dem": 0.0}  # wall-clock seconds spent in each part
         # faces the gas solver integrates: interior x-faces, z-faces above the distributor
         self.solved_u = np.zeros((grid.nx + 1, grid.nz), dtype=bool)
@@ -133,13 +209,13 @@ class GasCoupling:
         n_sub = self.substeps()
         dt_gas = n_sub * dem.dt
         volume = grid.cell_volume
-        eps = void_fraction(dem.pos, dem.radius, grid, self.eps_min)
-        eps_p = interpolate_cells_to_particles(eps, dem.pos, grid)
-        u_old = self._gas_velocity_at_particles(eps_p)
-        particle_drag_coefficients(self.law, eps_p, u_old, dem.vel, dem.radius, self.drag_diameter_factor,
-                                   solver.rho_f, solver.mu, self.coef)
-        b_u, b_w = spread_particles_to_faces(self.coef, self.coef, dem.pos, grid)
-        bv_u, bv_w = spread_particles_to_faces(self.coef * dem.vel[:, 0], self.coef * dem.vel[:, 2], dem.pos, grid)
+        particles = self.particles
+        eps = particles.void_fraction(self.eps_min)
+        particles.cells_to_particles(eps, self.eps_p)
+        self._gas_velocity_at_particles(self.u_p)
+        particles.drag_coefficients(self.law, self.eps_p, self.u_p, self.drag_diameter_factor, solver.rho_f,
+                                    solver.mu, self.coef)
+        b_u, b_w, bv_u, bv_w = particles.spread_drag(self.coef)
         b_u /= volume
         b_w /= volume
         bv_u /= volume
@@ -157,11 +233,10 @@ class GasCoupling:
         applied_w = booked_w + np.where(solved_w, self.correction_w, 0.0)
         self.exchanged_gas += [applied_u.sum(), applied_w.sum()]
 
-        self.u_p[:] = self._gas_velocity_at_particles(eps_p)  # solver.eps is now eps, particles unmoved
+        self._gas_velocity_at_particles(self.u_p)  # solver.eps is now eps, particles unmoved
         gx, gz = solver.neg_grad_p_faces()
-        self.pressure_force[:] = interpolate_faces_to_particles(gx, gz, dem.pos, grid)
-        self.pressure_force *= (4.0 / 3.0 * np.pi * dem.radius**3)[:, None]
-        self.impulse[:] = 0.0
+        particles.faces_to_particles(gx, gz, self.pressure_force, scale_by_volume=True)
+        particles.zero(self.impulse)
         clock = self._tick("coupling", clock)
         if move_particles:
             dem.step(n_sub, external=self._external)
@@ -171,9 +246,8 @@ class GasCoupling:
             dem.time += dt_gas
         clock = self._tick("dem", clock)
 
-        total = self.impulse.sum(axis=0)
+        got_u, got_w, total = particles.spread_impulse(self.impulse)
         self.exchanged_particles += total
-        got_u, got_w = spread_particles_to_faces(self.impulse[:, 0], self.impulse[:, 2], dem.pos, grid)
         # the gas must lose what the particles gained: the residual goes into the next step.
         # On the faces of fixed velocity (side walls, distributor) the boundary supplies it.
         self.correction_u = np.where(solved_u, -got_u - booked_u, 0.0)
@@ -187,9 +261,9 @@ class GasCoupling:
         self.timing[part] += now - since
         return now
 
-    def _gas_velocity_at_particles(self, eps_p: np.ndarray) -> np.ndarray:
-        """Interstitial gas velocity (x, z) at the particles [m/s]: the superficial velocity eps_f u
-        interpolated from the faces, divided by the particle's void fraction.
+    def _gas_velocity_at_particles(self, out) -> None:
+        """Interstitial gas velocity (x, z) at the particles [m/s] into ``out``: the superficial velocity
+        eps_f u interpolated from the faces, divided by the particle's void fraction.
 
         The superficial velocity is continuous where eps jumps (at the bed surface and bubble
         edges continuity keeps eps u smooth while u = U/eps jumps), so this gives the top layer
@@ -198,12 +272,10 @@ class GasCoupling:
         """
         solver = self.solver
         eps_u, eps_w = face_void_fraction(solver.eps)
-        flux = interpolate_faces_to_particles(eps_u * solver.u, eps_w * solver.w, self.dem.pos, self.grid)
-        return flux / eps_p[:, None]
+        self.particles.faces_to_particles(eps_u * solver.u, eps_w * solver.w, out, divide_by=self.eps_p)
 
     def _external(self, dem: DEMSystem) -> None:
-        apply_gas_forces(self.coef, self.u_p, self.pressure_force, dem.vel, dem.dt, dem.external_force,
-                         self.impulse)
+        self.particles.gas_forces(self.coef, self.u_p, self.pressure_force, self.impulse)
 
     def momentum_balance(self) -> dict[str, np.ndarray]:
         """Cumulative drag momentum (x, z) [N s]: on the particles, to the gas, pending for the gas, and

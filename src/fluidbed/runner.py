@@ -144,8 +144,12 @@ def run_case(case: Case, outdir: Path, t_end: float | None = None, progress: boo
 
 
 def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, figures: bool = True,
-               stream=None) -> dict:
-    """Continue the run in ``outdir`` from its checkpoint to ``t_end`` (default: the case's t_end)."""
+               stream=None, device: str | None = None) -> dict:
+    """Continue the run in ``outdir`` from its checkpoint to ``t_end`` (default: the case's t_end).
+
+    ``device`` ("cpu" or "cuda") continues on another device than the run's (checkpoints are
+    in one format for both); the run folder's case is updated to say so.
+    """
     from .checks import preflight
 
     outdir = Path(outdir)
@@ -164,6 +168,11 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
             data = tomllib.loads((outdir / CASE_FILE).read_text(encoding="utf-8"))
         except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise CaseError(f"{outdir / CASE_FILE}: not a readable case ({exc})") from None
+        if device is not None and device != data.get("device", "cpu"):
+            data["device"] = device
+            case = case_from_dict(data)
+            (outdir / CASE_FILE).write_text(_resolved_toml(case), encoding="utf-8")
+            _log(outdir, f"continuing on device {device}")
         case = case_from_dict(data)
         scaled = preflight(case)
         state = read_checkpoint(checkpoint)  # any bed of the right size will do: the checkpoint overwrites it

@@ -51,7 +51,6 @@ __all__ = [
     "nominal_count",
     "DEM_THROUGHPUT",
     "PACKING_FRACTION",
-    "STEPS_PER_CONTACT",
     "CELL_MIN_DIAMETERS",
     "DEPTH_MIN_DIAMETERS",
     "OVERLAP_MAX_FRACTION",
@@ -68,8 +67,6 @@ K = 16 paper bed and 7.4e6 in a small fluidized bed on one thread; 5e6 sits betw
 PACKING_FRACTION = 0.6
 """Solids fraction of a settled bed, used to estimate counts and heights [-] (settled beds: 0.58-0.62)."""
 
-STEPS_PER_CONTACT = 20
-"""Default DEM time step = t_c / STEPS_PER_CONTACT (physics.md: t_c/10 ... t_c/20)."""
 
 CELL_MIN_DIAMETERS = 3.0
 """Warn when a gas cell is smaller than this many particle diameters."""
@@ -126,8 +123,10 @@ class ScaledCase:
     """particle-particle contact duration at d_L, m_eff = m/2, damped [s]"""
     contact_duration_undamped: float
     """the same with e = 1: pi sqrt(m_eff / k) [s]"""
+    contact_duration_min: float
+    """contact duration of the smallest pair, d_L (1 - spread), damped [s]"""
     dt_default: float
-    """default DEM step: t_c / 20 of the smallest particles, d_L (1 - spread) [s]"""
+    """default DEM step: contact_duration_min / case.time.steps_per_contact [s]"""
     dt: float
     """DEM step used: case.time.dt if set (taken as the virtual bed's step), else dt_default [s]"""
 
@@ -189,7 +188,8 @@ def scale(case: Case, K: float | None = None, method: str | None = None, count_m
     t_c = contact_duration(contact.stiffness, 0.5 * mass, contact.restitution)
     t_c0 = contact_duration(contact.stiffness, 0.5 * mass, 1.0)
     smallest = float(sphere_mass(d_l * (1.0 - particles.diameter_spread), particles.density))
-    dt_default = contact_duration(contact.stiffness, 0.5 * smallest, contact.restitution) / STEPS_PER_CONTACT
+    t_c_min = contact_duration(contact.stiffness, 0.5 * smallest, contact.restitution)
+    dt_default = t_c_min / case.time.steps_per_contact
     return ScaledCase(
         case=case,
         K=K,
@@ -206,6 +206,7 @@ def scale(case: Case, K: float | None = None, method: str | None = None, count_m
         particle_mass=mass,
         contact_duration=float(t_c),
         contact_duration_undamped=float(t_c0),
+        contact_duration_min=float(t_c_min),
         dt_default=float(dt_default),
         dt=float(dt_default if case.time.dt is None else case.time.dt),
     )
@@ -317,7 +318,7 @@ def report(scaled: ScaledCase, dem_throughput: float = DEM_THROUGHPUT) -> dict:
 
     ``dem_throughput`` [particle-steps per second] defaults to :data:`DEM_THROUGHPUT`,
     this machine's measured DEM figure. The real column is the case at K = 1 with the
-    default step t_c/20; the virtual column uses the step the run would use.
+    default step t_c / time.steps_per_contact; the virtual column uses the step the run would use.
     Hydrodynamic numbers (Ar, Re, U_mf, terminal velocity, relaxation times) are those the
     drag law sees: diameter ``drag_diameter`` with the gas solver's density and
     viscosity (for "drag", the real particle's). Re at U0 is rho_f U0 d / mu, the
@@ -346,7 +347,7 @@ def report(scaled: ScaledCase, dem_throughput: float = DEM_THROUGHPUT) -> dict:
         "drag_diameter": "beta evaluated at the real diameter" if scaled.method == "drag" else "",
         "terminal_velocity": f"lone particle, drag law {case.gas.drag}",
         "contact_duration": "m_eff = m/2, k and e unchanged",
-        "dt": "real: t_c/20; virtual: " + ("t_c/20" if case.time.dt is None else "case.time.dt"),
+        "dt": f"t_c/{case.time.steps_per_contact:g}" if case.time.dt is None else "virtual: case.time.dt",
         "cost_per_second": f"N x steps / {dem_throughput:.3g} particle-steps/s",
         "overlap_over_d": "estimate sigma d / k, sigma = solids weight per area",
     }

@@ -28,7 +28,6 @@ import time as wallclock
 from pathlib import Path
 
 import numpy as np
-from numba import njit, prange
 
 from . import __version__
 from .bed import PackedBed, contact_parameters, create_bed
@@ -57,33 +56,6 @@ class SimulationUnstable(RuntimeError):
     """The run went unstable; the message says what and where."""
 
 
-@njit(cache=True)
-def worst_overlap(pos, radius, row_start, neighbor):
-    """(i, j, overlap / (2 r_min)) of the most overlapping pair in the list (rows)."""
-    bi, bj, worst = 0, 0, -1.0e300
-    for i in range(row_start.shape[0] - 1):
-        for p in range(row_start[i], row_start[i + 1]):
-            j = neighbor[p]
-            d = math.sqrt((pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2 + (pos[i, 2] - pos[j, 2]) ** 2)
-            overlap = (radius[i] + radius[j] - d) / (2.0 * min(radius[i], radius[j]))
-            if overlap > worst:
-                bi, bj, worst = i, j, overlap
-    return bi, bj, worst
-
-
-@njit(parallel=True, cache=True)
-def max_overlap_fraction(pos, radius, row_start, neighbor):
-    """Largest overlap / (2 r_min) over all pairs in the list [-]."""
-    worst = 0.0
-    for i in prange(row_start.shape[0] - 1):
-        for p in range(row_start[i], row_start[i + 1]):
-            j = neighbor[p]
-            d = math.sqrt((pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2 + (pos[i, 2] - pos[j, 2]) ** 2)
-            overlap = (radius[i] + radius[j] - d) / (2.0 * min(radius[i], radius[j]))
-            worst = max(worst, overlap)
-    return worst
-
-
 class Simulation:
     """A CFD-DEM (or DEM-only) run of a scaled case.
 
@@ -96,8 +68,16 @@ class Simulation:
         if bed is None:
             bed = create_bed(scaled, use_cache=use_cache, progress=progress)
         self.box = np.array([case.domain.lx, case.domain.ly, case.domain.lz])
-        self.dem = DEMSystem(self.box, bed.pos, bed.radius, case.particles.density,
-                             contact=contact_parameters(scaled), dt=scaled.dt)
+        system = DEMSystem
+        if case.device == "cuda":
+            from .cuda import check_available
+
+            check_available()
+            from .cuda.dem import CudaDEMSystem
+
+            system = CudaDEMSystem
+        self.dem = system(self.box, bed.pos, bed.radius, case.particles.density,
+                          contact=contact_parameters(scaled), dt=scaled.dt)
         self.grid = None
         self.coupling = None
         if case.gas.enabled:
@@ -163,12 +143,11 @@ class Simulation:
         """Raise :class:`SimulationUnstable` for a non-finite particle or gas state, a particle outside
         the domain or (``overlap``) a contact overlapping by more than OVERLAP_LIMIT of its diameter."""
         dem = self.dem
-        if not np.all(np.isfinite(dem.pos)) or not np.all(np.isfinite(dem.vel)):
-            bad = int(np.argmin(np.all(np.isfinite(dem.pos), axis=1) & np.all(np.isfinite(dem.vel), axis=1)))
-            raise SimulationUnstable(f"t = {self.time:.6g} s: particle {dem.ids[bad]} has a non-finite position or velocity")
-        outside = np.any((dem.pos < 0.0) | (dem.pos > self.box), axis=1)
-        if outside.any():
-            i = int(np.argmax(outside))
+        bad = dem.invalid_particle()
+        if bad is not None:
+            i, what = bad
+            if what == "non-finite":
+                raise SimulationUnstable(f"t = {self.time:.6g} s: particle {dem.ids[i]} has a non-finite position or velocity")
             raise SimulationUnstable(
                 f"t = {self.time:.6g} s: particle {dem.ids[i]} left the domain at {np.round(dem.pos[i], 6).tolist()} m")
         if self.gas is not None:
@@ -179,9 +158,8 @@ class Simulation:
                     raise SimulationUnstable(f"t = {self.time:.6g} s: the gas {name} is not finite at cell "
                                              f"(i, k) = {tuple(int(c) for c in cell)}")
         if overlap and dem.n > 1:
-            worst = max_overlap_fraction(dem.pos, dem.radius, dem.row_start, dem.neighbor)
-            if worst > OVERLAP_LIMIT:
-                i, j, frac = worst_overlap(dem.pos, dem.radius, dem.row_start, dem.neighbor)
+            if dem.max_overlap() > OVERLAP_LIMIT:
+                i, j, frac = dem.worst_overlap()
                 where = np.round(0.5 * (dem.pos[i] + dem.pos[j]), 6).tolist()
                 raise SimulationUnstable(
                     f"t = {self.time:.6g} s: particles {dem.ids[i]} and {dem.ids[j]} overlap by {100 * frac:.1f} % "

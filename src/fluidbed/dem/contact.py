@@ -1,7 +1,7 @@
 """Contact laws: the linear spring-dashpot with a Coulomb friction slider (Tsuji et al. 1993).
 
 Every function here is a small scalar ``@njit`` function of plain numbers, so that the
-parallel CPU loops (and, later, a GPU kernel) can call the same physics.
+parallel CPU loops and the GPU kernels (:mod:`fluidbed.cuda`) call the same physics.
 
 Conventions for one contact between sphere i and a partner j (a sphere or a wall):
 ``n`` is the unit vector from the centre of i towards the contact, ``delta`` the overlap,
@@ -50,24 +50,25 @@ def contact_duration(stiffness: float, effective_mass: float, restitution: float
     return math.pi / math.sqrt(omega_sq)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def contact_force(
     nx, ny, nz, delta, vrx, vry, vrz, eta_n,
-    kn, kt, tangential_damping_ratio, friction, dt, history, row,
+    kn, kt, tangential_damping_ratio, friction, dt, hx, hy, hz,
 ):
-    """Force on sphere i from one contact; updates the tangential spring ``history`` in place.
+    """Force on sphere i from one contact, and the contact's new tangential spring displacement.
 
     Normal: F_n = -(k_n delta + eta_n v_n) n with the damping eta_n = alpha(e) sqrt(k_n m_eff)
     (:func:`normal_damping_coefficient`, computed by the caller) and v_n = v_rel . n (> 0 approaching).
     Tangential (Cundall-Strack spring with history, Tsuji et al. 1993): the stored displacement
-    xi is first projected onto the current tangent plane (magnitude kept), then
+    xi = (hx, hy, hz) is first projected onto the current tangent plane (magnitude kept), then
     xi += v_t dt, F_t = -k_t xi - eta_t v_t with eta_t = ratio * eta_n, and capped by Coulomb:
     |F_t| <= mu_f |F_n|; on slip the spring is reset to the cap, xi = -(F_t + eta_t v_t) / k_t.
 
-    Parameters are SI: delta [m], velocities [m/s], eta_n [kg/s], kn/kt [N/m], dt [s].
-    ``history[row]`` is the contact's stored displacement [m] (an (M, 3) array and a row index,
-    so that no array view is made in the hot loop). Returns (fx, fy, fz, ftx, fty, ftz): total force on i
-    [N] and its tangential part [N] (the torque on i is (r_i n) x F_t).
+    Parameters are SI: delta [m], velocities [m/s], eta_n [kg/s], kn/kt [N/m], dt [s], xi [m].
+    Pure function of numbers (no arrays), so that the CPU loops and the GPU kernels
+    (:mod:`fluidbed.cuda`) call the same code. Returns (fx, fy, fz, ftx, fty, ftz, hx, hy, hz):
+    total force on i [N], its tangential part [N] (the torque on i is (r_i n) x F_t) and the
+    updated displacement [m], which the caller stores.
     """
     eta_t = tangential_damping_ratio * eta_n
     vn = vrx * nx + vry * ny + vrz * nz
@@ -77,9 +78,6 @@ def contact_force(
     vty = vry - vn * ny
     vtz = vrz - vn * nz
     # rotate the stored displacement into the current tangent plane, keeping its length
-    hx = history[row, 0]
-    hy = history[row, 1]
-    hz = history[row, 2]
     h_sq = hx * hx + hy * hy + hz * hz
     if h_sq > 0.0:
         hn = hx * nx + hy * ny + hz * nz
@@ -109,7 +107,4 @@ def contact_force(
             hx = -(ftx + eta_t * vtx) / kt
             hy = -(fty + eta_t * vty) / kt
             hz = -(ftz + eta_t * vtz) / kt
-    history[row, 0] = hx
-    history[row, 1] = hy
-    history[row, 2] = hz
-    return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz
+    return fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, hx, hy, hz

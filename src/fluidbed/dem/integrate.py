@@ -8,33 +8,46 @@ from __future__ import annotations
 
 from numba import njit, prange
 
-__all__ = ["kick", "kick_drift"]
+__all__ = ["kick", "kick_drift", "kick_one", "kick_drift_one"]
+
+
+@njit(cache=True, inline="always")
+def kick_one(i, vel, omega, force, torque, inv_mass, inv_inertia, half_dt):
+    """Particle i: v += F dt/(2m); w += T dt/(2I) [m/s, rad/s]."""
+    a = half_dt * inv_mass[i]
+    b = half_dt * inv_inertia[i]
+    for k in range(3):
+        vel[i, k] += a * force[i, k]
+        omega[i, k] += b * torque[i, k]
+
+
+@njit(cache=True, inline="always")
+def kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt, pos_at_build):
+    """Particle i: half kick, then drift x += v dt; returns its squared displacement since the list build [m^2]."""
+    a = half_dt * inv_mass[i]
+    b = half_dt * inv_inertia[i]
+    d_sq = 0.0
+    for k in range(3):
+        vel[i, k] += a * force[i, k]
+        omega[i, k] += b * torque[i, k]
+        pos[i, k] += dt * vel[i, k]
+        d = pos[i, k] - pos_at_build[i, k]
+        d_sq += d * d
+    return d_sq
 
 
 @njit(parallel=True, cache=True)
 def kick(vel, omega, force, torque, inv_mass, inv_inertia, half_dt):
-    """v += F dt/(2m); w += T dt/(2I) [m/s, rad/s]."""
+    """:func:`kick_one` for every particle."""
     for i in prange(vel.shape[0]):
-        a = half_dt * inv_mass[i]
-        b = half_dt * inv_inertia[i]
-        for k in range(3):
-            vel[i, k] += a * force[i, k]
-            omega[i, k] += b * torque[i, k]
+        kick_one(i, vel, omega, force, torque, inv_mass, inv_inertia, half_dt)
 
 
 @njit(parallel=True, cache=True)
 def kick_drift(pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt, pos_at_build):
-    """Half kick then drift x += v dt; returns the largest squared displacement since the last list build [m^2]."""
+    """:func:`kick_drift_one` for every particle; returns the largest squared displacement [m^2]."""
     max_sq = 0.0
     for i in prange(pos.shape[0]):
-        a = half_dt * inv_mass[i]
-        b = half_dt * inv_inertia[i]
-        d_sq = 0.0
-        for k in range(3):
-            vel[i, k] += a * force[i, k]
-            omega[i, k] += b * torque[i, k]
-            pos[i, k] += dt * vel[i, k]
-            d = pos[i, k] - pos_at_build[i, k]
-            d_sq += d * d
-        max_sq = max(max_sq, d_sq)
+        max_sq = max(max_sq, kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia,
+                                            half_dt, dt, pos_at_build))
     return max_sq

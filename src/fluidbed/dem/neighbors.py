@@ -14,10 +14,13 @@ matching particle pairs through the sort permutation.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["CellGrid", "sort_by_cell", "build_pair_list", "carry_history", "stripe_bounds"]
+__all__ = ["CellGrid", "sort_by_cell", "build_pair_list", "carry_history", "stripe_bounds", "worst_pair_overlap",
+           "max_pair_overlap"]
 
 
 class CellGrid:
@@ -210,3 +213,30 @@ def stripe_bounds(cell_start: np.ndarray, grid: CellGrid, n_stripes: int) -> np.
     if np.any(np.diff(cols) < 1):  # not enough columns to honour balance: fall back to equal columns
         cols = np.linspace(0, n_columns, n_stripes + 1).astype(np.int64)
     return column_start[cols].astype(np.int64)
+
+
+@njit(cache=True)
+def worst_pair_overlap(pos, radius, row_start, neighbor):
+    """(i, j, overlap / (2 r_min)) of the most overlapping pair in the list (rows)."""
+    bi, bj, worst = 0, 0, -1.0e300
+    for i in range(row_start.shape[0] - 1):
+        for p in range(row_start[i], row_start[i + 1]):
+            j = neighbor[p]
+            d = math.sqrt((pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2 + (pos[i, 2] - pos[j, 2]) ** 2)
+            overlap = (radius[i] + radius[j] - d) / (2.0 * min(radius[i], radius[j]))
+            if overlap > worst:
+                bi, bj, worst = i, j, overlap
+    return bi, bj, worst
+
+
+@njit(parallel=True, cache=True)
+def max_pair_overlap(pos, radius, row_start, neighbor):
+    """Largest overlap / (2 r_min) over all pairs in the list [-]."""
+    worst = 0.0
+    for i in prange(row_start.shape[0] - 1):
+        for p in range(row_start[i], row_start[i + 1]):
+            j = neighbor[p]
+            d = math.sqrt((pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2 + (pos[i, 2] - pos[j, 2]) ** 2)
+            overlap = (radius[i] + radius[j] - d) / (2.0 * min(radius[i], radius[j]))
+            worst = max(worst, overlap)
+    return worst

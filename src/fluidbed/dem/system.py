@@ -10,7 +10,8 @@ import numpy as np
 from .contact import contact_duration, damping_factor, normal_damping_coefficient
 from .forces import body_forces, pair_forces, wall_forces
 from .integrate import kick, kick_drift
-from .neighbors import CellGrid, build_pair_list, carry_history, sort_by_cell, stripe_bounds
+from .neighbors import (CellGrid, build_pair_list, carry_history, max_pair_overlap, sort_by_cell, stripe_bounds,
+                        worst_pair_overlap)
 
 __all__ = ["ContactParameters", "DEMSystem", "TimeStepError"]
 
@@ -62,6 +63,9 @@ class DEMSystem:
     dt: float | None = None
     skin: float | None = None
     n_stripes: int = 32
+
+    device = "cpu"
+    """Where the particle state lives: "cpu" here, "cuda" for :class:`fluidbed.cuda.dem.CudaDEMSystem`."""
 
     def __post_init__(self):
         self.box = np.asarray(self.box, dtype=np.float64)
@@ -152,6 +156,29 @@ class DEMSystem:
         self.stripes = stripe_bounds(cell_start, self._grid, self.n_stripes)
         self.pos_at_build = self.pos.copy()
         self.n_rebuilds += 1
+
+    def invalid_particle(self) -> tuple[int, str] | None:
+        """(row, what) of the first particle with a non-finite position or velocity ("non-finite") or
+        outside the box ("outside"); None when all are valid."""
+        finite = np.all(np.isfinite(self.pos), axis=1) & np.all(np.isfinite(self.vel), axis=1)
+        if not finite.all():
+            return int(np.argmin(finite)), "non-finite"
+        outside = np.any((self.pos < 0.0) | (self.pos > self.box), axis=1)
+        if outside.any():
+            return int(np.argmax(outside)), "outside"
+        return None
+
+    def synchronize(self) -> None:
+        """Wait until the work queued on the device is done (nothing to wait for on the CPU)."""
+
+    def max_overlap(self) -> float:
+        """Largest overlap / (2 r_min) over the pairs of the list [-]."""
+        return float(max_pair_overlap(self.pos, self.radius, self.row_start, self.neighbor))
+
+    def worst_overlap(self) -> tuple[int, int, float]:
+        """(i, j, overlap / (2 r_min)) of the most overlapping pair of the list."""
+        i, j, frac = worst_pair_overlap(self.pos, self.radius, self.row_start, self.neighbor)
+        return int(i), int(j), float(frac)
 
     def attach(self, name: str, array: np.ndarray) -> np.ndarray:
         """Register a per-particle array (first axis N) that is permuted with the particles at each rebuild."""

@@ -1,0 +1,184 @@
+"""The CUDA backend against the CPU engine.
+
+Without a GPU these run the GPU kernels in numba's CUDA simulator (each GPU thread a Python
+thread: slow, so the beds are tiny); with a GPU the same tests run on it, plus a longer one.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fluidbed.cuda import CudaUnavailable, gpu_count
+
+ON_GPU = gpu_count() > 0
+if not ON_GPU:  # before numba.cuda is first imported
+    from numba.core import config
+
+    os.environ["NUMBA_ENABLE_CUDASIM"] = "1"
+    config.ENABLE_CUDASIM = True
+
+from fluidbed.bed import create_bed  # noqa: E402
+from fluidbed.case import case_from_dict  # noqa: E402
+from fluidbed.cuda.dem import CudaDEMSystem  # noqa: E402
+from fluidbed.dem.system import ContactParameters, DEMSystem  # noqa: E402
+from fluidbed.similarity import scale  # noqa: E402
+from fluidbed.simulation import Simulation  # noqa: E402
+from small_cases import small_case_dict  # noqa: E402
+
+BOX = np.array([0.04, 0.01, 0.04])
+
+
+def _jittered_lattice(seed=1, jitter=2e-4):
+    rng = np.random.default_rng(seed)
+    sites = [(x, y, z) for x in np.arange(0.003, 0.037, 0.0045) for y in (0.003, 0.007)
+             for z in np.arange(0.003, 0.02, 0.0045)]
+    return np.array(sites) + rng.normal(0.0, jitter, (len(sites), 3)), rng
+
+
+def _pair(contact=None, spread=0.0):
+    """The same 64 spheres (r = 2 mm, some touching, random velocities) on both engines."""
+    pos, rng = _jittered_lattice()
+    radius = 0.002 * (1.0 + spread * rng.uniform(-1.0, 1.0, len(pos)))
+    vel = rng.normal(0.0, 0.3, pos.shape)
+    contact = contact or ContactParameters()
+    cpu = DEMSystem(BOX, pos, radius, 2500.0, contact=contact)
+    gpu = CudaDEMSystem(BOX, pos, radius, 2500.0, contact=contact)
+    assert np.array_equal(cpu.ids, gpu.ids)
+    cpu.vel = cpu.vel + vel[cpu.ids]
+    gpu.vel = gpu.vel + vel[gpu.ids]
+    return cpu, gpu
+
+
+def _by_id(system, name):
+    return system.by_id(getattr(system, name))
+
+
+@pytest.mark.parametrize("spread", [0.0, 0.2])
+def test_gpu_trajectories_match_cpu(spread):
+    """Same trajectories to round-off over 60 steps with collisions, friction and list rebuilds
+    (equal and unequal masses: the shared damping takes both branches)."""
+    cpu, gpu = _pair(spread=spread)
+    for _ in range(3):
+        cpu.step(20)
+        gpu.step(20)
+        for name, tol in (("pos", 1e-13), ("vel", 1e-10), ("omega", 1e-7)):
+            np.testing.assert_allclose(_by_id(gpu, name), _by_id(cpu, name), rtol=0, atol=tol)
+    assert gpu.n_rebuilds == cpu.n_rebuilds > 1  # the GPU list was rebuilt and the history carried
+    assert gpu.kinetic_energy() == pytest.approx(cpu.kinetic_energy(), rel=1e-10)
+    assert gpu.max_overlap() == pytest.approx(cpu.max_overlap(), rel=1e-10)
+
+
+def test_gpu_full_list_is_exactly_antisymmetric():
+    """Pair (i, j) and pair (j, i) of the full list hold exactly opposite tangential springs."""
+    _, gpu = _pair()
+    gpu.step(30)
+    d = gpu._device
+    cap = gpu._cap
+    neighbor, count = d["neighbor"].copy_to_host(), d["n_neighbors"].copy_to_host()
+    history = d["history"].copy_to_host()
+    checked = 0
+    for i in range(gpu.n):
+        for k in range(count[i]):
+            j = neighbor[i * cap + k]
+            back = [q for q in range(count[j]) if neighbor[j * cap + q] == i]
+            assert len(back) == 1
+            h_ij, h_ji = history[i * cap + k], history[j * cap + back[0]]
+            assert np.array_equal(h_ij, -h_ji)
+            checked += int(np.any(h_ij != 0.0))
+    assert checked > 10  # springs were loaded
+
+
+def test_checkpoint_moves_between_devices():
+    """A GPU state (written in the CPU format) continues on the CPU, and the reverse, to round-off."""
+    cpu, gpu = _pair()
+    gpu.step(25)
+    cpu.step(25)
+    other_cpu = DEMSystem(BOX, cpu.pos, cpu.radius, 2500.0)
+    other_cpu.load_state_dict(gpu.state_dict())
+    other_gpu = CudaDEMSystem(BOX, cpu.pos, cpu.radius, 2500.0)
+    other_gpu.load_state_dict(cpu.state_dict())
+    for system in (cpu, gpu, other_cpu, other_gpu):
+        system.step(25)
+    reference = _by_id(cpu, "pos")
+    for system in (gpu, other_cpu, other_gpu):
+        np.testing.assert_allclose(_by_id(system, "pos"), reference, rtol=0, atol=1e-13)
+
+
+def test_host_views_are_read_only():
+    """An in-place write to a host copy of GPU state would be lost: it raises instead."""
+    cpu, gpu = _pair()
+    gpu.step(2)
+    cpu.step(2)
+    with pytest.raises(ValueError):
+        gpu.vel[0, 0] = 1.0
+    for system in (cpu, gpu):
+        system.vel = np.zeros((system.n, 3))  # assigning a whole array uploads it
+        system.step(1)
+    assert np.abs(gpu.vel).max() > 0.0
+    np.testing.assert_allclose(_by_id(gpu, "vel"), _by_id(cpu, "vel"), rtol=0, atol=1e-12)
+
+
+def _coupled_pair(**tables):
+    data = small_case_dict(particles={"count": 60}, time={"settle_time": 0.05}, gas={"coupling_interval": 10}, **tables)
+    cpu = scale(case_from_dict(data))
+    gpu = scale(case_from_dict(dict(data, device="cuda")))
+    bed = create_bed(cpu, use_cache=False)
+    return Simulation(cpu, bed=bed), Simulation(gpu, bed=bed)
+
+
+def test_coupled_gpu_run_matches_cpu():
+    """CFD-DEM: void fraction, drag, pressure force and the gas agree with the CPU path to round-off,
+    and the GPU path's momentum exchange balances like the CPU's."""
+    a, b = _coupled_pair()
+    assert b.dem.device == "cuda"
+    for _ in range(3):
+        a.advance()
+        b.advance()
+    np.testing.assert_allclose(b.dem.by_id(b.dem.pos), a.dem.by_id(a.dem.pos), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.dem.by_id(b.dem.vel), a.dem.by_id(a.dem.vel), rtol=0, atol=1e-9)
+    for name in ("eps", "u", "w", "p"):
+        ref = getattr(a.gas, name)
+        np.testing.assert_allclose(getattr(b.gas, name), ref, rtol=0, atol=1e-10 * max(1.0, np.abs(ref).max()))
+    balance = b.coupling.momentum_balance()
+    scale_ = np.abs(balance["particles"]).max()
+    assert scale_ > 0.0
+    assert np.abs(sum(balance.values())).max() < 1e-9 * scale_
+    assert b.pressure_drop() == pytest.approx(a.pressure_drop(), rel=1e-10)
+
+
+def test_cuda_unavailable_is_explained(monkeypatch):
+    """Without a GPU and without the simulator, device 'cuda' is refused with the reason."""
+    import fluidbed.cuda as backend
+
+    monkeypatch.setattr(backend, "simulator_enabled", lambda: False)
+    monkeypatch.setattr(backend, "gpu_count", lambda: 0)
+    with pytest.raises(CudaUnavailable, match="device 'cuda': no NVIDIA GPU"):
+        backend.check_available()
+
+
+@pytest.mark.skipif(ON_GPU, reason="checks the message of a machine without a GPU")
+def test_cli_refuses_cuda_without_a_gpu(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    proc = subprocess.run([sys.executable, "-m", "fluidbed.cli", "run", "--device", "cuda", "-o", str(tmp_path / "r")],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2
+    assert "no NVIDIA GPU" in proc.stderr
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.skipif(not ON_GPU, reason="needs a GPU (the simulator is too slow for 2 000 particles)")
+def test_gpu_settling_statistics_match_cpu():
+    """Long horizon on a real GPU: trajectories diverge (chaos), statistics do not."""
+    rng = np.random.default_rng(3)
+    box = np.array([0.1, 0.02, 0.3])
+    grid = np.stack(np.meshgrid(np.arange(0.003, 0.097, 0.0045), np.arange(0.003, 0.018, 0.0045),
+                                np.arange(0.003, 0.2, 0.0045), indexing="ij"), -1).reshape(-1, 3)
+    pos = grid + rng.normal(0.0, 2e-4, grid.shape)
+    cpu, gpu = DEMSystem(box, pos, 0.002, 2500.0), CudaDEMSystem(box, pos, 0.002, 2500.0)
+    for system in (cpu, gpu):
+        system.step(20000)
+    heights = [np.mean(s.pos[:, 2]) for s in (cpu, gpu)]
+    assert heights[1] == pytest.approx(heights[0], rel=0.01)
