@@ -182,3 +182,24 @@ def test_gpu_settling_statistics_match_cpu():
         system.step(20000)
     heights = [np.mean(s.pos[:, 2]) for s in (cpu, gpu)]
     assert heights[1] == pytest.approx(heights[0], rel=0.01)
+
+
+def test_a_run_folder_made_on_the_gpu_continues_on_the_cpu(tmp_path):
+    """fluidbed run on the GPU writes its frames and checkpoint; the run continues on the CPU."""
+    from fluidbed.io.frames import read_frames
+    from fluidbed.runner import resume_run, run_case
+
+    data = small_case_dict(particles={"count": 60}, time={"settle_time": 0.05, "t_end": 0.0015, "frame_interval": 0.001},
+                           gas={"coupling_interval": 10})
+    data["device"] = "cuda"
+    out = tmp_path / "run"
+    first = run_case(case_from_dict(data), out, progress=False, figures=False)
+    assert first["finished"] and first["time"] >= 0.0015
+    second = resume_run(out, t_end=0.003, progress=False, figures=False, device="cpu")
+    assert second["finished"] and second["time"] >= 0.003
+    assert 'device = "cpu"' in (out / "case.resolved.toml").read_text()
+    frames = read_frames(out)
+    gas = frames["gas"]
+    assert gas["time"][-1] == pytest.approx(second["time"], abs=1e-3)
+    assert np.all(np.diff(gas["time"]) > 0)  # one series across both devices, no repeats
+    assert np.all(np.isfinite(gas["p"]))
