@@ -330,7 +330,9 @@ class GasSolver:
         )
         data = np.concatenate([-cx.ravel(), -cx.ravel(), -cz.ravel(), -cz.ravel(), diag.ravel()])
         matrix = sp.csc_matrix((data, (rows, cols)), shape=(nx * nz, nx * nz))
-        return splu(matrix).solve(-rhs.ravel()).reshape(nx, nz)
+        # minimum-degree ordering of M + M^T (M is symmetric): 1.6x faster than SuperLU's default
+        # COLAMD on the 60 x 120 paper grid (10.9 against 18.0 ms, BENCHMARKS.md)
+        return splu(matrix, permc_spec="MMD_AT_PLUS_A").solve(-rhs.ravel()).reshape(nx, nz)
 
     def _check_continuity(self, flux_u, flux_w, deps_dt, u, w, p):
         """Relative continuity residual max|deps/dt + div(eps u)| / scale; raise if bad."""
