@@ -203,3 +203,19 @@ def test_a_run_folder_made_on_the_gpu_continues_on_the_cpu(tmp_path):
     assert gas["time"][-1] == pytest.approx(second["time"], abs=1e-3)
     assert np.all(np.diff(gas["time"]) > 0)  # one series across both devices, no repeats
     assert np.all(np.isfinite(gas["p"]))
+
+
+def test_invalid_particles_are_found_on_the_gpu_as_on_the_cpu():
+    """The run's stability checks (non-finite state, a particle outside the box) on both devices."""
+    cpu, gpu = _pair()
+    assert cpu.invalid_particle() is None and gpu.invalid_particle() is None
+    for system in (cpu, gpu):
+        pos = np.array(system.pos)
+        pos[7, 2] = BOX[2] + 0.01
+        system.pos = pos
+    assert cpu.invalid_particle() == gpu.invalid_particle() == (7, "outside")
+    for system in (cpu, gpu):
+        vel = np.array(system.vel)
+        vel[3, 0] = np.nan
+        system.vel = vel
+    assert cpu.invalid_particle() == gpu.invalid_particle() == (3, "non-finite")
