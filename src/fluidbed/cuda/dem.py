@@ -352,10 +352,7 @@ class CudaDEMSystem(DEMSystem):
         self._device = None
         self._stale: set[str] = set()
         self._cap = INITIAL_ROW_CAPACITY
-        super().__post_init__()
-        # the CPU set-up sorted the particles by cell; they keep this order on the GPU
-        for name in self._CONSTANT:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)))
+        super().__post_init__()  # the CPU set-up sorts the particles by cell; they keep this order on the GPU
         self._upload()
 
     def _upload(self) -> None:
