@@ -142,7 +142,7 @@ def test_bad_resume(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     rc, _, err = cli(capsys, "run", "--resume", tmp_path / "empty")
     assert rc == 2
-    assert_one_line(err, "empty: no checkpoint.npz to resume from")
+    assert_one_line(err, "empty: no checkpoint.npz to start from")
     rc, _, err = cli(capsys, "run", "tsuji_small", "--resume", tmp_path / "empty")
     assert rc == 2
     assert_one_line(err, "--resume: a case cannot be given with --resume")

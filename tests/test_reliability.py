@@ -22,11 +22,11 @@ import numba
 import numpy as np
 import pytest
 
-from fluidbed.case import case_from_dict
+from fluidbed.case import CaseError, case_from_dict
 from fluidbed.cli import main
 from fluidbed.io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
 from fluidbed.io.frames import read_frames
-from fluidbed.runner import resume_run, run_case
+from fluidbed.runner import branch_run, resume_run, run_case
 from fluidbed.simulation import (
     CheckpointReporter,
     FrameReporter,
@@ -171,6 +171,74 @@ def test_resume_with_two_threads_and_across_thread_counts(straight, tmp_path):
     assert_same_frames(run_a, run_b)
     if threads > 1:
         assert_same_state(state_of(run_a), state_of(straight))
+
+
+# --- branches: a new run from another run's checkpoint ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def halfway(tmp_path_factory):
+    """The tiny run stopped at its checkpoint at 0.023 s: the source of the branches (one thread)."""
+    n = numba.get_num_threads()
+    numba.set_num_threads(1)
+    run = tmp_path_factory.mktemp("halfway") / "run"
+    run_case(tiny(), run, t_end=0.023, progress=False, figures=False)
+    numba.set_num_threads(n)
+    return run
+
+
+def test_branch_without_changes_continues_the_source_bit_for_bit(straight, halfway, tmp_path):
+    branch = tmp_path / "branch"
+    summary = branch_run(halfway, tiny(), branch, progress=False, figures=False)
+    assert summary["finished"]
+    physical = [{k: v for k, v in state_of(run).items() if not k.startswith("frames_")}  # frame counts differ
+                for run in (branch, straight)]
+    assert_same_state(*physical)
+    frames = read_frames(branch)["gas"]
+    assert frames["time"][0] == pytest.approx(read_checkpoint(halfway / "checkpoint.npz")["time"], abs=1e-12)
+    assert "branched from" in (branch / "log.txt").read_text() and "no keys changed" in (branch / "log.txt").read_text()
+
+
+def test_branch_takes_the_new_spring_time_step_and_wall_friction(straight, halfway, tmp_path):
+    """k doubled: t_c = pi / sqrt(k/m - eta^2/4m^2) with eta ~ sqrt(k m), so the step falls by exactly sqrt 2;
+    the frictionless front and back walls and the stiffer spring change the bed's path."""
+    case = tiny(contact={"stiffness": 1600.0}, walls={"front": {"friction": 0.0}, "back": {"friction": 0.0}})
+    branch = tmp_path / "branch"
+    branch_run(halfway, case, branch, progress=False, figures=False)
+    source_dt = float(read_checkpoint(halfway / "checkpoint.npz")["dem_dt"])
+    state = state_of(branch)
+    assert float(state["dem_dt"]) == pytest.approx(source_dt / np.sqrt(2.0), rel=1e-12)
+    assert float(state["time"]) >= T_END
+    assert not np.array_equal(state["dem_pos"], state_of(straight)["dem_pos"])
+    resolved = case_from_dict(__import__("tomllib").loads((branch / "case.resolved.toml").read_text()))
+    assert resolved.contact.stiffness == 1600.0 and resolved.walls.resolved()[2] == (0.9, 0.0)
+    log = (branch / "log.txt").read_text()
+    assert "contact.stiffness 800.0 -> 1600.0" in log and "walls.front.friction None -> 0.0" in log
+
+
+def test_a_branch_keeps_the_particles_and_the_grid(halfway, tmp_path):
+    with pytest.raises(CaseError, match=r"particles\.diameter = 0\.004 in .*0\.005 requested"):
+        branch_run(halfway, tiny(particles={"diameter": 5e-3}), tmp_path / "a", progress=False)
+    with pytest.raises(CaseError, match=r"gas\.nz"):
+        branch_run(halfway, tiny(gas={"nz": 20}), tmp_path / "b", progress=False)
+    with pytest.raises(CaseError, match=r"--t-end = 0\.01 s: the branch starts at the checkpoint's t = 0\.023"):
+        branch_run(halfway, tiny(), tmp_path / "c", t_end=0.01, progress=False)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "c").exists()
+
+
+def test_fluidbed_run_from_on_the_command_line(halfway, tmp_path, capsys):
+    out = tmp_path / "wall0"
+    code = main(["run", "--from", str(halfway), "-o", str(out), "--set", "walls.friction=0.0", "--t-end", "0.03",
+                 "-q", "--no-figures"])
+    assert code == 0
+    assert case_from_dict(__import__("tomllib").loads((out / "case.resolved.toml").read_text())).walls.friction == 0.0
+    assert float(read_checkpoint(out / "checkpoint.npz")["time"]) >= 0.03
+    for argv, message in (([], "--from: give the new run's folder with -o OUTDIR"),
+                          (["-o", str(tmp_path / "x"), "--K", "2"], "--from: --K cannot be given with --from"),
+                          (["-o", str(tmp_path / "y"), "--resume", str(halfway)], "--resume and --from cannot")):
+        capsys.readouterr()
+        assert main(["run", "--from", str(halfway), *argv]) == 2
+        assert message in capsys.readouterr().err
 
 
 # --- signals ------------------------------------------------------------------------------------
@@ -495,6 +563,11 @@ def test_fluidbed_analyze_reads_the_run_folder(straight, capsys):
     assert rc == 0
     summary = json.loads(out)
     assert summary["grid"]["nx"] == 4 and summary["inputs"]["u0"] == 2.0
+    assert main(["analyze", str(straight), "--json", "--t-start", "0.03"]) == 0
+    late = json.loads(capsys.readouterr().out)
+    assert late["inputs"]["t_start"] == 0.03
+    assert 0 < late["bed"]["n_samples"] < summary["bed"]["n_samples"]
+    assert late["bed"]["duration"] <= T_END - 0.03 + 1e-9 < summary["bed"]["duration"]
 
 
 def test_read_frames_as_xarray(straight):

@@ -8,14 +8,13 @@ import pytest
 
 from small_cases import small_case_dict
 
-from fluidbed.case import CaseError, case_from_dict, load_embedded
+from fluidbed.case import CaseError, case_differences, case_from_dict, load_embedded
 from fluidbed.cli import main
 from fluidbed.correlations import bubble_diameter_darton, umf_wen_yu
 from fluidbed.runner import RunFolderBusy, _lock, _resolved_toml
 from fluidbed.analysis.synthetic import disc_field, grid_centres, write_frames_h5
 from fluidbed.validate_paper import (
     CASE_NAME,
-    case_differences,
     check_run_case,
     measured_cost,
     table2,

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 __all__ = [
     "Case",
     "CaseError",
+    "case_differences",
     "load_case",
     "read_toml",
     "case_from_dict",
@@ -206,6 +207,25 @@ class Case(_Table):
                 raise ValueError(f"gas.jets[{k}]: [{jet.x_min}, {jet.x_max}] m holds no gas cell centre "
                                  f"(cells are {dx:.4g} m wide; allowed: a jet at least one cell wide)")
         return self
+
+
+def _flatten(data: dict, prefix: str = ""):
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def case_differences(requested: Case, run: Case) -> list[tuple[str, object, object]]:
+    """(dotted key, requested value, run value) for every key where two cases differ.
+
+    Left out: ``time.t_end`` (how far a run goes is set by ``t_end``) and ``device`` (a run may be
+    continued on another device: ``resume_run(device=...)``).
+    """
+    a, b = dict(_flatten(requested.model_dump())), dict(_flatten(run.model_dump()))
+    return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
+            if k not in ("time.t_end", "device") and a.get(k) != b.get(k)]
 
 
 def _key(loc: tuple[Any, ...]) -> str:

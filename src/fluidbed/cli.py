@@ -51,7 +51,7 @@ def _override(data: dict, setting: str) -> None:
 
 def _case(spec, K=None, settings=(), device=None):
     """The case ``spec`` (file or embedded name) with ``--K``, ``--set`` and ``--device`` overrides, re-validated."""
-    from .case import CaseError, case_from_dict, resolve_case
+    from .case import CaseError, resolve_case
 
     case = resolve_case(spec)
     if K is None and not settings and device is None:
@@ -61,6 +61,13 @@ def _case(spec, K=None, settings=(), device=None):
     data = json.loads(case.model_dump_json())
     if K is not None:
         data["similarity"]["K"] = K
+    return _case_from_data(data, settings, device)
+
+
+def _case_from_data(data: dict, settings=(), device=None):
+    """The case dictionary ``data`` with ``--set`` and ``--device`` overrides, validated."""
+    from .case import case_from_dict
+
     for setting in settings:
         _override(data, setting)
     if device is not None:
@@ -73,7 +80,23 @@ def cmd_run(args) -> int:
     from .runner import default_outdir, resume_run, run_case
 
     figures = not args.no_figures
-    if args.resume:
+    if args.resume and args.source:
+        raise CaseError("--resume and --from cannot be given together (--resume continues a run in its folder; "
+                        "--from starts a new run from another run's checkpoint)")
+    if args.source:
+        for given, flag in ((args.case, "a case"), (args.K, "--K")):
+            if given is not None:
+                raise CaseError(f"--from: {flag} cannot be given with --from (the branch takes the source run's case "
+                                "and particles; allowed with --from: -o, --set, --t-end, --device, --quiet, --no-figures)")
+        if args.output is None:
+            raise CaseError("--from: give the new run's folder with -o OUTDIR")
+        from .runner import branch_run, run_folder_case
+
+        source = Path(args.source)
+        case = _case_from_data(run_folder_case(source), settings=args.set, device=args.device)
+        outdir = Path(args.output)
+        summary = branch_run(source, case, outdir, t_end=args.t_end, progress=not args.quiet, figures=figures)
+    elif args.resume:
         for given, flag in ((args.case, "a case"), (args.K, "--K"), (args.output, "--output"),
                             (args.set or None, "--set")):
             if given is not None:
@@ -136,7 +159,7 @@ def cmd_analyze(args) -> int:
     from .analysis.report import analyze_run, format_summary_table
 
     summary = analyze_run(Path(args.run), threshold=args.threshold, height=args.height,
-                          min_diameter=args.min_diameter)
+                          min_diameter=args.min_diameter, t_start=args.t_start)
     print(json.dumps(summary, indent=2) if args.json else format_summary_table(summary))
     return EXIT_OK
 
@@ -201,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", choices=["cpu", "cuda"],
                    help="where the particles are computed (overrides the case's device; cuda needs an NVIDIA GPU)")
     p.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN from its checkpoint")
+    p.add_argument("--from", dest="source", metavar="RUN",
+                   help="start a new run (-o OUTDIR) from RUN's checkpoint with RUN's case changed by --set "
+                        "(a sensitivity run; particles and gas grid stay RUN's)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures at the end")
     p.set_defaults(func=cmd_run)
@@ -230,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=float, default=0.8, help="void fraction of a bubble (default 0.8)")
     p.add_argument("--height", type=float, default=0.8, help="measuring height [m] (default 0.8)")
     p.add_argument("--min-diameter", type=float, default=0.13, help="smallest bubble counted [m] (default 0.13)")
+    p.add_argument("--t-start", type=float, help="leave out the frames before this time [s] (default: none)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_analyze)
 

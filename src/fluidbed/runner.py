@@ -15,7 +15,8 @@ Output folder (self-describing: everything needed to read, analyse or continue t
 
 A run writes a checkpoint right after the bed is ready, then every ``output.checkpoint_minutes``
 of wall-clock time, on SIGINT/SIGTERM and at the end; ``resume_run`` (``fluidbed run --resume
-RUN``) continues from it. One process at a time works in a folder (an advisory lock on
+RUN``) continues from it, and ``branch_run`` (``fluidbed run --from RUN``) starts a new run from it
+with some parameters changed. One process at a time works in a folder (an advisory lock on
 ``RUN/.lock``).
 """
 
@@ -34,7 +35,7 @@ import tomli_w
 
 from . import __version__
 from .bed import PackedBed
-from .case import Case, CaseError, case_from_dict
+from .case import Case, CaseError, case_differences, case_from_dict
 from .correlations import bed_weight_pressure_drop, umf_wen_yu
 from .io.checkpoint import CheckpointError, read_checkpoint
 from .io.frames import FrameWriteError
@@ -49,7 +50,7 @@ from .simulation import (
     resume_simulation,
 )
 
-__all__ = ["default_outdir", "run_case", "resume_run", "RunFolderBusy"]
+__all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "run_folder_case", "RunFolderBusy", "BRANCH_FIXED"]
 
 CHECKPOINT = "checkpoint.npz"
 FRAMES = "frames.h5"
@@ -118,14 +119,10 @@ def run_case(case: Case, outdir: Path, t_end: float | None = None, progress: boo
 
     scaled = preflight(case)
     _check_t_end(t_end)
-    outdir = Path(outdir)
-    if outdir.exists() and (not outdir.is_dir() or any(p.name != ".lock" for p in outdir.iterdir())):
-        raise FileExistsError(f"{outdir}: the output folder exists and is not empty (use --resume to continue a run)")
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = _new_folder(outdir)
     lock = _lock(outdir)
     try:
-        (outdir / CASE_FILE).write_text(_resolved_toml(case), encoding="utf-8")
-        (outdir / "scale.json").write_text(json.dumps(report(scaled), indent=2), encoding="utf-8")
+        _write_case(outdir, case, scaled)
         t_end = case.time.t_end if t_end is None else t_end
         _log(outdir, f"fluidbed {__version__}: case {case.name}, K = {scaled.K:g}, method {scaled.method}, "
                      f"t_end = {t_end} s")
@@ -154,20 +151,10 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
 
     outdir = Path(outdir)
     _check_t_end(t_end)
-    if not outdir.is_dir():
-        raise FileNotFoundError(f"{outdir}: no such run folder")
-    checkpoint = outdir / CHECKPOINT
-    if not checkpoint.exists():
-        raise FileNotFoundError(f"{outdir}: no {CHECKPOINT} to resume from (the run stopped before its first "
-                                "checkpoint; start it again)")
-    if not (outdir / CASE_FILE).exists():
-        raise FileNotFoundError(f"{outdir}: no {CASE_FILE}; this is not a fluidbed run folder")
+    checkpoint = _checkpoint_of(outdir)
     lock = _lock(outdir)
     try:
-        try:
-            data = tomllib.loads((outdir / CASE_FILE).read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise CaseError(f"{outdir / CASE_FILE}: not a readable case ({exc})") from None
+        data = run_folder_case(outdir)
         if device is not None and device != data.get("device", "cpu"):
             data["device"] = device
             case = case_from_dict(data)
@@ -175,13 +162,7 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
             _log(outdir, f"continuing on device {device}")
         case = case_from_dict(data)
         scaled = preflight(case)
-        state = read_checkpoint(checkpoint)  # any bed of the right size will do: the checkpoint overwrites it
-        try:
-            bed = PackedBed(state["dem_pos"], state["dem_radius"])
-        except KeyError as exc:
-            raise CheckpointError(f"{checkpoint}: not a fluidbed checkpoint (no {exc})") from None
-        del state
-        sim = Simulation(scaled, bed=bed)
+        sim = Simulation(scaled, bed=_checkpoint_bed(read_checkpoint(checkpoint), checkpoint))
         frames = _frame_reporter(case, outdir)
         _keep_readable(frames, outdir)
         resume_simulation(sim, checkpoint, frames)
@@ -190,6 +171,102 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
         return _drive(sim, outdir, t_end, progress, figures, frames=frames, stream=stream)
     finally:
         lock.close()
+
+
+BRANCH_FIXED = ("domain.", "particles.", "similarity.", "gas.nx", "gas.nz", "gas.enabled")
+"""Keys (dotted prefixes) a branch keeps from its source: they fix the particles and the gas grid in the checkpoint."""
+
+
+def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = None, progress: bool = True,
+               figures: bool = True, stream=None) -> dict:
+    """A new run of ``case`` in ``outdir``, started from the checkpoint of the run folder ``source``.
+
+    ``case`` is the source's case with some keys changed (contact, walls, drag law, gas properties,
+    time step, output): a sensitivity run from the same developed bed, without a new start-up. The
+    keys of :data:`BRANCH_FIXED` must be the source's. The time step is the new case's (so a new
+    spring or ``time.steps_per_contact`` takes effect); everything else -- particles, contact
+    history, gas fields, simulated time -- is the checkpoint's. Frames start at the checkpoint's
+    time; the log names the source and the changed keys. Without changes the branch continues the
+    source exactly as ``resume_run`` would (bit for bit with one thread).
+    """
+    from .checks import preflight
+
+    source = Path(source)
+    _check_t_end(t_end)
+    checkpoint = _checkpoint_of(source)
+    source_case = case_from_dict(run_folder_case(source))
+    changes = case_differences(case, source_case)
+    fixed = [(k, new, old) for k, new, old in changes if k.startswith(BRANCH_FIXED)]
+    if fixed:
+        keys = "; ".join(f"{k} = {old!r} in {source}, {new!r} requested" for k, new, old in fixed)
+        raise CaseError(f"a branch keeps the particles and the gas grid of its source ({keys}); "
+                        f"start a new run for these")
+    scaled = preflight(case)
+    state = read_checkpoint(checkpoint)
+    t_start = float(state["time"])
+    t_end = case.time.t_end if t_end is None else t_end
+    if t_end <= t_start:
+        raise CaseError(f"--t-end = {t_end} s: the branch starts at the checkpoint's t = {t_start:.6g} s "
+                        f"(allowed: a time after it)")
+    outdir = _new_folder(outdir)
+    lock = _lock(outdir)
+    try:
+        _write_case(outdir, case, scaled)
+        sim = Simulation(scaled, bed=_checkpoint_bed(state, checkpoint))
+        dt = sim.dem.dt  # the new case's step; the checkpoint carries the source's
+        try:
+            sim.load_state_dict(state)
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(f"{checkpoint}: does not match the branch's case ({exc})") from None
+        sim.dem.dt = dt
+        changed = ", ".join(f"{k} {old!r} -> {new!r}" for k, new, old in changes) or "no keys changed"
+        _log(outdir, f"fluidbed {__version__}: case {case.name}, K = {scaled.K:g}, method {scaled.method}, "
+                     f"branched from {source} at t = {t_start:.6g} s ({changed}) towards t_end = {t_end} s")
+        return _drive(sim, outdir, t_end, progress, figures, stream=stream)
+    finally:
+        lock.close()
+
+
+def run_folder_case(outdir: Path) -> dict:
+    """The case of a run folder (its ``case.resolved.toml``) as a dictionary."""
+    path = Path(outdir) / CASE_FILE
+    if not path.exists():
+        raise FileNotFoundError(f"{outdir}: no {CASE_FILE}; this is not a fluidbed run folder")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise CaseError(f"{path}: not a readable case ({exc})") from None
+
+
+def _checkpoint_of(outdir: Path) -> Path:
+    if not outdir.is_dir():
+        raise FileNotFoundError(f"{outdir}: no such run folder")
+    checkpoint = outdir / CHECKPOINT
+    if not checkpoint.exists():
+        raise FileNotFoundError(f"{outdir}: no {CHECKPOINT} to start from (the run stopped before its first "
+                                "checkpoint; start it again)")
+    return checkpoint
+
+
+def _checkpoint_bed(state: dict, checkpoint: Path) -> PackedBed:
+    """A bed of the checkpoint's particles (any bed of the right size will do: the checkpoint overwrites it)."""
+    try:
+        return PackedBed(state["dem_pos"], state["dem_radius"])
+    except KeyError as exc:
+        raise CheckpointError(f"{checkpoint}: not a fluidbed checkpoint (no {exc})") from None
+
+
+def _new_folder(outdir: Path) -> Path:
+    outdir = Path(outdir)
+    if outdir.exists() and (not outdir.is_dir() or any(p.name != ".lock" for p in outdir.iterdir())):
+        raise FileExistsError(f"{outdir}: the output folder exists and is not empty (use --resume to continue a run)")
+    outdir.mkdir(parents=True, exist_ok=True)
+    return outdir
+
+
+def _write_case(outdir: Path, case: Case, scaled) -> None:
+    (outdir / CASE_FILE).write_text(_resolved_toml(case), encoding="utf-8")
+    (outdir / "scale.json").write_text(json.dumps(report(scaled), indent=2), encoding="utf-8")
 
 
 def _frame_reporter(case: Case, outdir: Path) -> FrameReporter:

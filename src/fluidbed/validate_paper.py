@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .analysis.report import PAPER_TABLE3, analyze_run
-from .case import Case, CaseError, load_case
+from .case import Case, CaseError, case_differences, load_case
 from .correlations import G, bubble_diameter_darton, umf_wen_yu
 from .io.checkpoint import read_checkpoint
 from .runner import CASE_FILE, CHECKPOINT, FRAMES, _check_t_end, _lock, resume_run, run_case
@@ -38,7 +38,6 @@ from .validate import PAPER_COUNT, PAPER_KS, PAPER_LOADS, _frac, _loadavg, _mach
 __all__ = [
     "validate_paper",
     "ensure_run",
-    "case_differences",
     "check_run_case",
     "measured_cost",
     "table2",
@@ -96,25 +95,6 @@ _FIGURES = {
 
 
 # ---------------------------------------------------------------------------- the run
-def _flatten(data: dict, prefix: str = ""):
-    for key, value in data.items():
-        if isinstance(value, dict):
-            yield from _flatten(value, f"{prefix}{key}.")
-        else:
-            yield f"{prefix}{key}", value
-
-
-def case_differences(requested: Case, run: Case) -> list[tuple[str, object, object]]:
-    """(dotted key, requested value, run value) for every key where two cases differ.
-
-    Left out: ``time.t_end`` (how far a run goes is set by ``t_end``) and ``device`` (a run may be
-    continued on another device: ``resume_run(device=...)``).
-    """
-    a, b = dict(_flatten(requested.model_dump())), dict(_flatten(run.model_dump()))
-    return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
-            if k not in ("time.t_end", "device") and a.get(k) != b.get(k)]
-
-
 def check_run_case(case: Case, run_dir: str | Path) -> None:
     """Raise CaseError naming the differing keys when ``run_dir`` holds another case than ``case``."""
     run_dir = Path(run_dir)
