@@ -26,7 +26,7 @@ from fluidbed.case import CaseError, case_from_dict
 from fluidbed.cli import main
 from fluidbed.io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
 from fluidbed.io.frames import read_frames
-from fluidbed.runner import branch_run, resume_run, run_case
+from fluidbed.runner import branch_run, measured_cost, resume_run, run_case
 from fluidbed.simulation import (
     CheckpointReporter,
     FrameReporter,
@@ -232,7 +232,10 @@ def test_fluidbed_run_from_on_the_command_line(halfway, tmp_path, capsys):
                  "-q", "--no-figures"])
     assert code == 0
     assert case_from_dict(__import__("tomllib").loads((out / "case.resolved.toml").read_text())).walls.friction == 0.0
-    assert float(read_checkpoint(out / "checkpoint.npz")["time"]) >= 0.03
+    t_end, t_start = (float(read_checkpoint(run / "checkpoint.npz")["time"]) for run in (out, halfway))
+    assert t_end >= 0.03
+    cost = measured_cost((out / "log.txt").read_text())  # one leg, from the branch point
+    assert len(cost["legs"]) == 1 and cost["simulated_s"] == pytest.approx(t_end - t_start, abs=1e-5)
     for argv, message in (([], "--from: give the new run's folder with -o OUTDIR"),
                           (["-o", str(tmp_path / "x"), "--K", "2"], "--from: --K cannot be given with --from"),
                           (["-o", str(tmp_path / "y"), "--resume", str(halfway)], "--resume and --from cannot")):

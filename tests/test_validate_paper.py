@@ -11,12 +11,10 @@ from small_cases import small_case_dict
 from fluidbed.case import CaseError, case_differences, case_from_dict, load_embedded
 from fluidbed.cli import main
 from fluidbed.correlations import bubble_diameter_darton, umf_wen_yu
-from fluidbed.runner import RunFolderBusy, _lock, _resolved_toml
+from fluidbed.runner import RunFolderBusy, _lock, _resolved_toml, check_run_case, measured_cost
 from fluidbed.analysis.synthetic import disc_field, grid_centres, write_frames_h5
 from fluidbed.validate_paper import (
     CASE_NAME,
-    check_run_case,
-    measured_cost,
     table2,
     table3,
     validate_paper,
@@ -166,9 +164,9 @@ def test_a_folder_that_is_not_a_run(tmp_path):
 
 
 def test_a_signal_during_the_run_gives_128_plus_its_number_and_no_report(tmp_path, monkeypatch, capsys):
-    import fluidbed.validate_paper as vp
+    import fluidbed.runner as runner
 
-    monkeypatch.setattr(vp, "run_case", lambda *a, **k: {"time": 0.5, "finished": False, "stopped_by": "SIGTERM"})
+    monkeypatch.setattr(runner, "run_case", lambda *a, **k: {"time": 0.5, "finished": False, "stopped_by": "SIGTERM"})
     out = tmp_path / "report"
     assert main(["validate", "paper", "--runs", str(tmp_path / "run"), "-o", str(out), "-q"]) == 128 + 15
     assert "stopped by a signal (SIGTERM) at t = 0.5 s" in capsys.readouterr().err

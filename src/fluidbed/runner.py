@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sys
 import time as wallclock
@@ -50,7 +51,8 @@ from .simulation import (
     resume_simulation,
 )
 
-__all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "run_folder_case", "RunFolderBusy", "BRANCH_FIXED"]
+__all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "ensure_run", "check_run_case", "measured_cost",
+           "run_folder_case", "RunFolderBusy", "BRANCH_FIXED"]
 
 CHECKPOINT = "checkpoint.npz"
 FRAMES = "frames.h5"
@@ -267,6 +269,84 @@ def _new_folder(outdir: Path) -> Path:
 def _write_case(outdir: Path, case: Case, scaled) -> None:
     (outdir / CASE_FILE).write_text(_resolved_toml(case), encoding="utf-8")
     (outdir / "scale.json").write_text(json.dumps(report(scaled), indent=2), encoding="utf-8")
+
+
+# ---------------------------------------------------------------------------- runs driven to a time
+def check_run_case(case: Case, run_dir: str | Path) -> None:
+    """Raise CaseError naming the differing keys when ``run_dir`` holds another case than ``case``."""
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise FileNotFoundError(f"{run_dir}: no such run folder")
+    if not (run_dir / CASE_FILE).exists():
+        raise FileNotFoundError(f"{run_dir}: not a fluidbed run folder (no {CASE_FILE}); choose another run folder")
+    diff = case_differences(case, case_from_dict(run_folder_case(run_dir)))
+    if diff:
+        keys = "; ".join(f"{k} = {b!r} in the run, {a!r} requested" for k, a, b in diff)
+        raise CaseError(f"{run_dir}: the run folder holds another case ({keys}); ask for the run's case "
+                        "or choose another run folder")
+
+
+def ensure_run(case: Case, run_dir: str | Path, t_end: float | None = None, progress: bool = True,
+               figures: bool = True) -> dict:
+    """Start, continue or leave the run of ``case`` in ``run_dir`` so that it reaches ``t_end`` [s].
+
+    A new or empty folder gets a new run; a folder with the same case (:func:`check_run_case`) and a
+    checkpoint before ``t_end`` is resumed; one already at ``t_end`` is left alone. ``t_end``
+    defaults to the case's ``time.t_end``. Returns {"action": "ran" | "resumed" | "none", "time" [s],
+    "finished", "stopped_by" (the signal's name, or None)}.
+    """
+    run_dir = Path(run_dir)
+    _check_t_end(t_end)
+    t_end = case.time.t_end if t_end is None else float(t_end)
+    if not run_dir.exists() or (run_dir.is_dir() and all(p.name == ".lock" for p in run_dir.iterdir())):
+        summary, action = run_case(case, run_dir, t_end=t_end, progress=progress, figures=figures), "ran"
+    else:
+        check_run_case(case, run_dir)
+        if not (run_dir / CHECKPOINT).exists():
+            raise FileNotFoundError(f"{run_dir}: no {CHECKPOINT} (the run stopped before its first checkpoint); "
+                                    "delete the folder or choose another run folder to start again")
+        time = float(read_checkpoint(run_dir / CHECKPOINT)["time"])
+        if time >= t_end - 1e-9:
+            return {"action": "none", "time": time, "finished": True, "stopped_by": None}
+        summary = resume_run(run_dir, t_end, progress=progress, figures=figures, device=case.device)
+        action = "resumed"
+    return {"action": action, "time": summary["time"], "finished": summary["finished"],
+            "stopped_by": summary.get("stopped_by")}
+
+
+_STAMP = r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d "
+_NEW_LEG = re.compile(_STAMP + r"fluidbed \S+: case (?!.*branched from)")
+_RESUMED = re.compile(_STAMP + r"(?:resumed|fluidbed \S+: case .*branched from .*) at t = (\S+) s ")
+_BED = re.compile(_STAMP + r"packed bed of \d+ particles ready in (\S+) s")
+_END = re.compile(_STAMP + r"(finished|stopped|failed)\b.*? at t = (\S+) s after (\S+) s wall time")
+
+
+def measured_cost(log_text: str) -> dict:
+    """Wall time per simulated second of a run from its ``log.txt``.
+
+    A leg starts at a new run (t = 0), a resume ("resumed at t = X s") or a branch ("branched from
+    RUN at t = X s") and ends at its "finished", "stopped by a signal" or "failed ... at t = X s
+    after W s wall time" line; each leg adds its wall time W [s] and the simulated time it covered
+    [s] (a part redone after a failure counts twice, as it cost twice). Making the bed is not in W
+    and is reported apart (``bed_wall_s``). Legs without an end line (a killed process) are counted
+    in ``open_legs``.
+    """
+    legs, start, bed, open_legs = [], None, 0.0, 0
+    for line in log_text.splitlines():
+        new, resumed = _NEW_LEG.match(line), _RESUMED.match(line)
+        if new or resumed:
+            open_legs += start is not None
+            start = float(resumed[1]) if resumed else 0.0
+        elif m := _BED.match(line):
+            bed += float(m[1])
+        elif (m := _END.match(line)) and start is not None:
+            legs.append({"end": m[1], "t_start": start, "t_end": float(m[2]), "wall_s": float(m[3])})
+            start = None
+    open_legs += start is not None
+    wall = sum(leg["wall_s"] for leg in legs)
+    simulated = sum(leg["t_end"] - leg["t_start"] for leg in legs)
+    return {"legs": legs, "wall_s": wall, "simulated_s": simulated, "bed_wall_s": bed, "open_legs": open_legs,
+            "wall_per_simulated_s": wall / simulated if simulated > 0 else None}
 
 
 def _frame_reporter(case: Case, outdir: Path) -> FrameReporter:

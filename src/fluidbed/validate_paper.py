@@ -23,23 +23,18 @@ import datetime as _dt
 import json
 import math
 import os
-import re
 from pathlib import Path
 from typing import Sequence
 
 from .analysis.report import PAPER_TABLE3, analyze_run
-from .case import Case, CaseError, case_differences, load_case
+from .case import Case, CaseError
 from .correlations import G, bubble_diameter_darton, umf_wen_yu
-from .io.checkpoint import read_checkpoint
-from .runner import CASE_FILE, CHECKPOINT, FRAMES, _check_t_end, _lock, resume_run, run_case
+from .runner import FRAMES, _lock, check_run_case, ensure_run, measured_cost
 from .similarity import DEM_THROUGHPUT, report, scale
 from .validate import PAPER_COUNT, PAPER_KS, PAPER_LOADS, _frac, _loadavg, _machine, _uptime
 
 __all__ = [
     "validate_paper",
-    "ensure_run",
-    "check_run_case",
-    "measured_cost",
     "table2",
     "table3",
     "cross_checks",
@@ -78,12 +73,6 @@ _TABLE3 = (
     ("frequency", "bubble frequency", "1/(s m)"),
 )
 
-_STAMP = r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d "
-_NEW_LEG = re.compile(_STAMP + r"fluidbed \S+: case ")
-_RESUMED = re.compile(_STAMP + r"resumed at t = (\S+) s ")
-_BED = re.compile(_STAMP + r"packed bed of \d+ particles ready in (\S+) s")
-_END = re.compile(_STAMP + r"(finished|stopped|failed)\b.*? at t = (\S+) s after (\S+) s wall time")
-
 _FIGURES = {
     "void_fraction_series.png": "Fig. 4-like: void-fraction snapshots, 0.1 s apart (bubbles outlined)",
     "flow_pattern.png": f"Fig. 5-like flow pattern: particles at the top of the bed at T0 (black) and at "
@@ -95,75 +84,6 @@ _FIGURES = {
 
 
 # ---------------------------------------------------------------------------- the run
-def check_run_case(case: Case, run_dir: str | Path) -> None:
-    """Raise CaseError naming the differing keys when ``run_dir`` holds another case than ``case``."""
-    run_dir = Path(run_dir)
-    path = run_dir / CASE_FILE
-    if not run_dir.exists():
-        raise FileNotFoundError(f"{run_dir}: no such run folder")
-    if not path.exists():
-        raise FileNotFoundError(f"{run_dir}: not a fluidbed run folder (no {CASE_FILE}); "
-                                "choose another folder with --runs")
-    diff = case_differences(case, load_case(path))
-    if diff:
-        keys = "; ".join(f"{k} = {b!r} in the run, {a!r} requested" for k, a, b in diff)
-        raise CaseError(f"{run_dir}: the run folder holds another case ({keys}); give the same --K and --set "
-                        "as the run, or choose another folder with --runs")
-
-
-def ensure_run(case: Case, run_dir: str | Path, t_end: float | None = None, progress: bool = True) -> dict:
-    """Start, continue or leave the run of ``case`` in ``run_dir`` so that it reaches ``t_end`` [s].
-
-    A new or empty folder gets a new run; a folder with the same case (:func:`check_run_case`) and a
-    checkpoint before ``t_end`` is resumed; one already at ``t_end`` is left alone. ``t_end``
-    defaults to the case's ``time.t_end``. Returns {"action": "ran" | "resumed" | "none", "time" [s],
-    "finished", "stopped_by" (the signal's name, or None)}.
-    """
-    run_dir = Path(run_dir)
-    _check_t_end(t_end)
-    t_end = case.time.t_end if t_end is None else float(t_end)
-    if not run_dir.exists() or (run_dir.is_dir() and all(p.name == ".lock" for p in run_dir.iterdir())):
-        summary, action = run_case(case, run_dir, t_end=t_end, progress=progress), "ran"
-    else:
-        check_run_case(case, run_dir)
-        if not (run_dir / CHECKPOINT).exists():
-            raise FileNotFoundError(f"{run_dir}: no {CHECKPOINT} (the run stopped before its first checkpoint); "
-                                    "delete the folder or choose another with --runs to start again")
-        time = float(read_checkpoint(run_dir / CHECKPOINT)["time"])
-        if time >= t_end - 1e-9:
-            return {"action": "none", "time": time, "finished": True, "stopped_by": None}
-        summary, action = resume_run(run_dir, t_end, progress=progress, device=case.device), "resumed"
-    return {"action": action, "time": summary["time"], "finished": summary["finished"],
-            "stopped_by": summary.get("stopped_by")}
-
-
-def measured_cost(log_text: str) -> dict:
-    """Wall time per simulated second of a run from its ``log.txt``.
-
-    A leg starts at a new run (t = 0) or a resume ("resumed at t = X s") and ends at its
-    "finished", "stopped by a signal" or "failed ... at t = X s after W s wall time" line; each leg
-    adds its wall time W [s] and the simulated time it covered [s] (a part redone after a failure
-    counts twice, as it cost twice). Making the bed is not in W and is reported apart
-    (``bed_wall_s``). Legs without an end line (a killed process) are counted in ``open_legs``.
-    """
-    legs, start, bed, open_legs = [], None, 0.0, 0
-    for line in log_text.splitlines():
-        new, resumed = _NEW_LEG.match(line), _RESUMED.match(line)
-        if new or resumed:
-            open_legs += start is not None
-            start = float(resumed[1]) if resumed else 0.0
-        elif m := _BED.match(line):
-            bed += float(m[1])
-        elif (m := _END.match(line)) and start is not None:
-            legs.append({"end": m[1], "t_start": start, "t_end": float(m[2]), "wall_s": float(m[3])})
-            start = None
-    open_legs += start is not None
-    wall = sum(leg["wall_s"] for leg in legs)
-    simulated = sum(leg["t_end"] - leg["t_start"] for leg in legs)
-    return {"legs": legs, "wall_s": wall, "simulated_s": simulated, "bed_wall_s": bed, "open_legs": open_legs,
-            "wall_per_simulated_s": wall / simulated if simulated > 0 else None}
-
-
 # ---------------------------------------------------------------------------- the tables
 def table2(case: Case, K_run: float, wall_per_simulated_s: float | None = None) -> list[dict]:
     """Table 2 of fluidbed: ``case`` at K = 1, 4, 8, 16, 32 and ``K_run``: counts, step and cost.
