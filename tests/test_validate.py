@@ -1,13 +1,18 @@
-"""The pure functions behind ``fluidbed validate similarity`` (no simulation here)."""
+"""``fluidbed validate similarity``: its pure functions, and (on a tiny bed) its fluidized runs, which live in
+checkpointed run folders so that a longer window continues a stored run and a stopped one is not lost."""
 
 import math
 
+import numba
 import numpy as np
 import pytest
 
+from fluidbed.cli import main
 from fluidbed.validate import (
     PAPER_COUNT,
     REAL_BED,
+    ValidationStopped,
+    _fluidized,
     block_standard_error,
     default_window,
     fit_packed_branch,
@@ -164,3 +169,60 @@ def test_report_writes_every_file(tmp_path):
     checks = {c["K"]: c for c in results["checks"]}
     assert checks[2.0]["dp_pass"] and not checks[4.0]["dp_pass"] and not checks[4.0]["umf_pass"]
     assert results["timing"]["fluid"]["exponent"] == pytest.approx(-fit_power_law([1, 2, 4], [400, 18, 4])[0])
+
+
+# --- the fluidized runs' run folders (a tiny bed: 640 spheres of 1 mm at K = 1) ----------------------
+
+TINY_BED = {"count": 640, "lz": 0.1, "nz": 12, "settle_time": 0.05}
+
+
+@pytest.fixture
+def one_thread_and_a_bed_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLUIDBED_CACHE", str(tmp_path / "cache"))
+    n = numba.get_num_threads()
+    numba.set_num_threads(1)
+    yield
+    numba.set_num_threads(n)
+
+
+def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thread_and_a_bed_cache):
+    log = []
+    kw = {"K": 1.0, "method": "fluid", "u_f": 1.2, "startup": 0.004, "bed_spec": TINY_BED, "log": log.append}
+    short = _fluidized(window=0.03, run_dir=tmp_path / "a", **kw)
+    assert short["t_end"] >= 0.034 and short["run_legs"] == 1
+    longer = _fluidized(window=0.11, run_dir=tmp_path / "a", **kw)  # continues run a from its checkpoint
+    straight = _fluidized(window=0.11, run_dir=tmp_path / "b", **kw)
+    assert "resumed at t = 0.034" in (tmp_path / "a" / "log.txt").read_text()
+    assert math.isfinite(straight["dp_stderr"]) and straight["n_blocks"] >= 5
+    assert longer["run_legs"] == 2 and straight["run_legs"] == 1
+    for key in ("t_end", "dp", "dp_stderr", "bed_height_mean", "dem_steps", "gas_steps"):
+        assert longer[key] == straight[key], key
+    assert longer["series"] == straight["series"]
+    # the mean over the window is the mean of the bed series the run wrote (dP minus the gas head)
+    t, dp = np.array(straight["series"]["t"]), np.array(straight["series"]["dp"])
+    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(straight["t_end"], abs=2e-3)
+    assert min(dp) <= straight["dp"] <= max(dp)
+
+
+def test_a_stopped_fluidized_run_raises_and_the_command_exits_128_plus_the_signal(tmp_path, monkeypatch, capsys,
+                                                                                   one_thread_and_a_bed_cache):
+    import fluidbed.runner as runner
+    import fluidbed.validate as validate
+
+    monkeypatch.setattr(runner, "ensure_run", lambda *a, **k: {"action": "ran", "time": 0.007, "finished": False,
+                                                                "stopped_by": "SIGINT"})
+    with pytest.raises(ValidationStopped, match=r"stopped by a signal \(SIGINT\) at t = 0.007 s"):
+        _fluidized(1.0, "fluid", 1.2, 0.006, 0.004, TINY_BED, tmp_path / "run", lambda m: None)
+
+    def stopped(*a, **k):
+        raise ValidationStopped(tmp_path / "run", 0.007, "SIGTERM")
+
+    monkeypatch.setattr(validate, "validate_similarity", stopped)
+    assert main(["validate", "similarity", "-o", str(tmp_path / "report"), "-q"]) == 128 + 15
+    assert "run the same command again to continue" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", ["1", "1=0", "x=5", "0.5=5", "1=nan"])
+def test_window_option_is_checked(bad, capsys):
+    assert main(["validate", "similarity", "--window", bad, "-q"]) == 2
+    assert f"--window {bad}: expected K=SECONDS" in capsys.readouterr().err

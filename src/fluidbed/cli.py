@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -164,12 +165,38 @@ def cmd_analyze(args) -> int:
     return EXIT_OK
 
 
-def cmd_validate_similarity(args) -> int:
-    from .validate import validate_similarity
+def _windows(settings) -> dict[float, float] | None:
+    """``--window K=S`` options as {K: S}."""
+    from .case import CaseError
 
-    command = "fluidbed validate similarity " + " ".join(sys.argv[3:]) if len(sys.argv) > 2 else None
-    results = validate_similarity(args.output, progress=not args.quiet, threads=args.threads,
-                                  benchmark_path=args.benchmark, command=command)
+    out = {}
+    for setting in settings:
+        K, _, seconds = setting.partition("=")
+        try:
+            k, window = float(K), float(seconds)
+        except ValueError:
+            k = window = math.nan
+        if not (k >= 1.0 and 0.0 < window < math.inf):
+            raise CaseError(f"--window {setting}: expected K=SECONDS with K >= 1 and SECONDS > 0, e.g. --window 1=50")
+        out[k] = window
+    return out or None
+
+
+def cmd_validate_similarity(args) -> int:
+    import shlex
+    import signal
+
+    from .validate import ValidationStopped, validate_similarity
+
+    command = ("fluidbed validate similarity " + shlex.join(sys.argv[3:])
+               if sys.argv[1:3] == ["validate", "similarity"] else None)
+    try:
+        results = validate_similarity(args.output, progress=not args.quiet, threads=args.threads,
+                                      t_fluidized=_windows(args.window), benchmark_path=args.benchmark,
+                                      command=command)
+    except ValidationStopped as exc:
+        print(f"fluidbed: {exc}; run the same command again to continue", file=sys.stderr)
+        return EXIT_SIGNAL_BASE + int(getattr(signal, exc.signal_name, signal.SIGINT))
     print(f"report: {Path(args.output) / 'README.md'}")
     for check in results["checks"]:
         print("  " + "  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
@@ -266,6 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("-o", "--output", default="docs/validation/similarity", help="report folder")
     v.add_argument("--threads", type=int, help="numba threads (default: numba's default)")
     v.add_argument("--benchmark", help="also write the timing table to this Markdown file")
+    v.add_argument("--window", action="append", default=[], metavar="K=SECONDS",
+                   help="averaging window of the fluidized run at K [s] (default 1.5 K, at most 6); repeatable; "
+                        "a longer window continues the stored run")
     v.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     v.set_defaults(func=cmd_validate_similarity)
     v = vsub.add_parser("paper", help="the paper's pseudo-2-D bed: run (resumably), bubble statistics against "

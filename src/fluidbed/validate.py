@@ -11,7 +11,9 @@ at K = 1 the two methods are the same run). For each (K, method):
 (c) a fluidized run at one U0 for every K, 2 x max(U_mf(Wen-Yu), the U_mf fitted at K = 1) (this
     slab packs looser than Wen-Yu's deep beds, so 2 U_mf(Wen-Yu) would barely fluidize it):
     time-mean dP (minus the gas head) over a window after a start-up transient, with a
-    block-average standard error;
+    block-average standard error; each such run is a checkpointed run folder
+    (``OUTDIR/runs/K{K}_{method}/``), so a longer window continues it and a stopped one is
+    continued by the same call;
 (d) the wall time per simulated second of that run and its particle count.
 
 Then the ratios to K = 1 (pass: dP within 3 %, U_mf within 10 %), the exponent of wall time per
@@ -330,14 +332,12 @@ def similarity_case(K: float = 1.0, method: str = "fluid", u0: float = 0.0, bed:
 
 
 class _Recorder:
-    """A reporter that keeps (t, dP - gas head, bed height) after every gas step."""
+    """A reporter that keeps (t, dP - gas head) after every gas step."""
 
-    def __init__(self, head: float, heights: bool = True):
+    def __init__(self, head: float):
         self.head = head
-        self.heights = heights
         self.t: list[float] = []
         self.dp: list[float] = []
-        self.h: list[float] = []
 
     def start(self, sim) -> None:
         pass
@@ -345,8 +345,6 @@ class _Recorder:
     def update(self, sim) -> None:
         self.t.append(sim.time)
         self.dp.append(sim.pressure_drop() - self.head)
-        if self.heights:
-            self.h.append(sim.bed_height())
 
     def finish(self, sim) -> None:
         pass
@@ -437,7 +435,7 @@ def _packed(K: float, method: str, u_wy: float, bed_spec: dict, log: Callable[[s
     drops, packed_wall = [], 0.0
     for u in speeds:
         sim = Simulation(scale(similarity_case(K, method, u, bed_spec)), bed=bed)
-        rec = _Recorder(head, heights=False)
+        rec = _Recorder(head)
         sim.add_reporter(rec)
         t0 = time.perf_counter()
         sim.run(PACKED_RUN)
@@ -453,49 +451,79 @@ def _packed(K: float, method: str, u_wy: float, bed_spec: dict, log: Callable[[s
     return out
 
 
-def _fluidized(K: float, method: str, u_f: float, window: float, startup: float, bed_spec: dict,
-               log: Callable[[str], None]) -> dict:
-    """(c), (d) for one (K, method): the fluidized run's mean dP, its error and its wall time (JSON-ready)."""
-    from .simulation import Simulation
+FLUIDIZED_FRAMES = {"frame_interval": 0.05, "particle_frame_interval": 1.0}
+"""Frame intervals of the fluidized run folders [s] (the pressure drop is in the bed series, written every gas step)."""
 
-    bed, info = _bed_info(K, method, bed_spec, log)
+
+class ValidationStopped(RuntimeError):
+    """A signal stopped a run of the validation; its run folder keeps a checkpoint and the same call continues it."""
+
+    def __init__(self, run_dir: Path, time_s: float, signal_name: str):
+        super().__init__(f"{run_dir}: stopped by a signal ({signal_name}) at t = {time_s:.6g} s")
+        self.signal_name = signal_name
+
+
+def fluidized_case(K: float, method: str, u0: float, t_end: float, bed: dict | None = None) -> Case:
+    """The fluidized run's case: :func:`similarity_case` at inflow ``u0`` run to ``t_end`` [s], sparse frames."""
+    data = json.loads(similarity_case(K, method, u0, bed).model_dump_json())
+    data["name"] = f"similarity_K{K:g}_{method}"
+    data["time"].update(t_end=float(t_end), **FLUIDIZED_FRAMES)
+    return case_from_dict(data)
+
+
+def _fluidized(K: float, method: str, u_f: float, window: float, startup: float, bed_spec: dict,
+               run_dir: Path, log: Callable[[str], None]) -> dict:
+    """(c), (d) for one (K, method): the fluidized run's mean dP, its error and its wall time (JSON-ready).
+
+    The run lives in ``run_dir`` (checkpointed): a longer window later continues it, and a run
+    stopped by a signal continues where it stopped (:func:`fluidbed.runner.ensure_run`).
+    """
+    from .io.checkpoint import read_checkpoint
+    from .io.frames import read_frames
+    from .runner import ensure_run, measured_cost
+
+    _, info = _bed_info(K, method, bed_spec, log)  # makes (or finds) the cached bed the run starts from
     head, weight = info["gas_head_Pa"], info["weight_Pa"]
-    sim = Simulation(scale(similarity_case(K, method, u_f, bed_spec)), bed=bed)
-    rec = _Recorder(head)
-    sim.add_reporter(rec)
     t_end = startup + window
     load_before, uptime_before = _loadavg(), _uptime()
-    steps0 = sim.dem.n_steps
-    log(f"K = {K:g} ({method}): fluidized run at U0 = {u_f:.4f} m/s to t = {t_end:.3f} s "
+    log(f"K = {K:g} ({method}): fluidized run at U0 = {u_f:.4f} m/s to t = {t_end:.3f} s in {run_dir} "
         f"(average over {startup:g}-{t_end:.3f} s); {uptime_before}")
-    t0 = time.perf_counter()
-    sim.run(t_end)
-    wall = time.perf_counter() - t0
+    run = ensure_run(fluidized_case(K, method, u_f, t_end, bed_spec), run_dir, t_end, progress=False, figures=False)
+    if not run["finished"]:
+        raise ValidationStopped(run_dir, run["time"], run["stopped_by"])
     load_after, uptime_after = _loadavg(), _uptime()
-    steps = sim.dem.n_steps - steps0
-    n = sim.dem.n
-    stats = block_standard_error(rec.t, rec.dp, startup, t_end)
-    height = time_mean(rec.t, rec.h, startup, t_end)
-    ts, dps = _decimate(rec.t, rec.dp, 0.002)
-    _, hs = _decimate(rec.t, rec.h, 0.002)
-    in_window = [y for x, y in zip(rec.t, rec.dp) if startup < x <= t_end]
+    bed_series = read_frames(run_dir, groups=("bed",))["bed"]
+    t = bed_series["time"].tolist()
+    dp = (bed_series["pressure_drop"] - head).tolist()
+    h = bed_series["height"].tolist()
+    state = read_checkpoint(Path(run_dir) / "checkpoint.npz")
+    steps, gas_steps, t_run = int(state["dem_n_steps"]), int(state["n_advances"]), float(state["time"])
+    cost = measured_cost((Path(run_dir) / "log.txt").read_text(encoding="utf-8"))
+    wall = cost["wall_s"]
+    n = info["count"]
+    stats = block_standard_error(t, dp, startup, t_end)
+    height = time_mean(t, h, startup, t_end)
+    ts, dps = _decimate(t, dp, 0.002)
+    _, hs = _decimate(t, h, 0.002)
+    in_window = [y for x, y in zip(t, dp) if startup < x <= t_end]
     out = {
-        "u0": u_f, "startup": startup, "window": window, "t_end": sim.time,
+        "u0": u_f, "startup": startup, "window": window, "t_end": t_run, "run_dir": str(run_dir),
         "dp": stats["mean"], "dp_stderr": stats["stderr"], "block_length": stats["block_length"],
         "n_blocks": stats["n_blocks"], "stderr_by_block_length": stats["by_length"],
         "dp_over_weight": stats["mean"] / weight, "dp_std": float(np.std(in_window)),
         "bed_height_mean": height, "expansion": height / info["static_height"],
-        "gas_steps": len(rec.t), "dem_steps": int(steps), "substeps_mean": steps / max(len(rec.t), 1),
-        "wall_s": wall, "advance_wall_s": sim.wall_time, "simulated_s": sim.time,
-        "wall_per_simulated_s": wall / sim.time,
+        "gas_steps": gas_steps, "dem_steps": steps, "substeps_mean": steps / max(gas_steps, 1),
+        "wall_s": wall, "run_legs": len(cost["legs"]), "simulated_s": t_run,
+        "wall_per_simulated_s": wall / t_run,
         "particle_steps_per_s": n * steps / wall, "seconds_per_step": wall / steps,
         "loadavg_before": load_before, "loadavg_after": load_after,
         "uptime_before": uptime_before, "uptime_after": uptime_after,
         "series": {"t": ts, "dp": dps, "height": hs},
     }
     log(f"K = {K:g} ({method}): dP = {stats['mean']:.2f} +- {stats['stderr']:.2f} Pa = "
-        f"{stats['mean'] / weight:.4f} x weight; {wall:.1f} s wall for {sim.time:.3f} s simulated "
-        f"({wall / sim.time:.1f} s/s, {n * steps / wall:.3g} particle-steps/s); {uptime_after}")
+        f"{stats['mean'] / weight:.4f} x weight; {wall:.1f} s wall for {t_run:.3f} s simulated "
+        f"({wall / t_run:.1f} s/s, {n * steps / wall:.3g} particle-steps/s, {len(cost['legs'])} leg(s)); "
+        f"{uptime_after}")
     return out
 
 
@@ -585,7 +613,8 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
         path = outdir / "runs" / f"K{K:g}_{label}.fluidized.json"
         result = _stored(path, settings, reuse)
         if result is None:
-            result = _fluidized(K, method, u_f, window_of(K), startup, bed_spec, log)
+            result = _fluidized(K, method, u_f, window_of(K), startup, bed_spec,
+                                outdir / "runs" / f"K{K:g}_{label}", log)
             _store(path, settings, result)
         else:
             log(f"K = {K:g} ({label}): fluidized run reused from {path}")

@@ -137,8 +137,8 @@ def _why(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
-def read_frames(path: str | Path, xarray: bool = False) -> dict:
-    """Read a run's frames: ``path`` is the run folder or its ``frames.h5``.
+def read_frames(path: str | Path, xarray: bool = False, groups=None) -> dict:
+    """Read a run's frames: ``path`` is the run folder or its ``frames.h5``; ``groups``: only these (default all).
 
     Returns ``{group: {name: array}}`` for the groups ``grid``, ``gas``, ``particles`` and
     ``bed`` (NumPy arrays in SI units; a group's own attributes appear as ``"attr:NAME"``) plus
@@ -158,6 +158,8 @@ def read_frames(path: str | Path, xarray: bool = False) -> dict:
     with h5py.File(path, "r") as f:
         out["attrs"] = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         for g in f:
+            if groups is not None and g not in groups:
+                continue
             out[g] = {name: ds[()] for name, ds in f[g].items()}
             units[g] = {name: str(ds.attrs.get("units", "")) for name, ds in f[g].items()}
             out[g].update({f"attr:{k}": v for k, v in f[g].attrs.items()})
