@@ -15,6 +15,7 @@ from fluidbed.runner import RunFolderBusy, _lock, _resolved_toml, check_run_case
 from fluidbed.analysis.synthetic import disc_field, grid_centres, write_frames_h5
 from fluidbed.validate_paper import (
     CASE_NAME,
+    SENSITIVITY_SETTLE,
     table2,
     table3,
     validate_paper,
@@ -102,19 +103,53 @@ def test_run_resume_skip_and_a_different_case(tmp_path):
         validate_paper(other, run, out, t_end=0.2, **kw)
 
 
-def _synthetic_paper_run(run, case, pressure_drop=15000.0, weight=15500.0):
-    """A run folder of ``case`` whose gas frames hold one bubble of 0.15 m rising at 1 m/s every 0.5 s."""
+def _synthetic_paper_run(run, case, pressure_drop=15000.0, weight=15500.0, t0=0.0, speed=1.0, log=TWO_LEGS):
+    """A run folder of ``case`` from ``t0`` to ``t0`` + 6 s whose gas frames hold one bubble of 0.15 m rising at
+    ``speed`` [m/s] every 0.5 s."""
     x_c, z_c, _, _ = grid_centres(case.domain.lx, case.domain.lz, case.gas.nx, case.gas.nz)
-    t = 0.01 * np.arange(1, 601)
-    births = 1.05 + 0.5 * np.arange(9)
-    eps = np.stack([disc_field(x_c, z_c, [(0.5, 0.4 + (ti - b), 0.15) for b in births if 0 <= ti - b <= 0.6],
+    t = t0 + 0.01 * np.arange(1, 601)
+    births = t0 + 1.05 + 0.5 * np.arange(9)
+    eps = np.stack([disc_field(x_c, z_c, [(0.5, 0.4 + speed * (ti - b), 0.15) for b in births
+                                          if 0 <= speed * (ti - b) <= 0.6],
                                bed_height=1.15, edge=0.02) for ti in t])  # a ramp: centroids move smoothly
     write_frames_h5(run, x_c, z_c, gas_time=t, eps=eps, bed_time=t, pressure_drop=np.full(t.size, pressure_drop),
                     bed_height=np.full(t.size, 1.1), case=case.model_dump(), depth=case.domain.ly)
     (run / "case.resolved.toml").write_text(_resolved_toml(case))
-    (run / "summary.json").write_text(json.dumps({"time": 6.0, "particles": 12345, "dt": 1e-4,
+    (run / "summary.json").write_text(json.dumps({"time": t0 + 6.0, "particles": 12345, "dt": 1e-4,
                                                   "bed_weight_pressure_drop_Pa": weight}))
-    (run / "log.txt").write_text(TWO_LEGS)
+    (run / "log.txt").write_text(log)
+
+
+def test_sensitivity_runs_are_reported_beside_the_run(tmp_path):
+    """A branch at the run's end whose bubbles rise at 1.3 m/s instead of 1 m/s: its row shows 1.3, the run's
+    rows 1.0 (whole window and the window of the same length before the branch point)."""
+    case = load_embedded(CASE_NAME)
+    run, branch, out = tmp_path / "run", tmp_path / "wall0", tmp_path / "report"
+    _synthetic_paper_run(run, case)
+    log = (f"2026-12-13 05:00:00 fluidbed 0.1.0: case paper_pseudo2d, K = 16, method fluid, branched from {run} "
+           "at t = 6 s (walls.friction 0.3 -> 0.0) towards t_end = 12.0 s\n"
+           "2026-12-13 06:00:00 finished at t = 12 s after 3600.0 s wall time\n")
+    _synthetic_paper_run(branch, case, t0=6.0, speed=1.3, log=log)
+    results = validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[branch],
+                             progress=False)
+    sens = results["sensitivity"]
+    row = sens["branches"][0]
+    assert row["changes"] == "walls.friction 0.3 -> 0.0" and row["t_start"] == 6.0 + SENSITIVITY_SETTLE
+    assert row["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.3, rel=0.05)
+    assert row["cost"]["wall_per_simulated_s"] == pytest.approx(600.0)
+    ref = sens["reference"]
+    assert ref["t_start"] == pytest.approx(6.0 - (12.0 - 8.0)) and ref["t_end"] == 6.0
+    assert ref["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.0, rel=0.05)
+    assert results["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.0, rel=0.05)
+    readme = (out / "README.md").read_text()
+    assert "## Sensitivity runs: branches of this run" in readme
+    assert f"| `{branch}` | walls.friction 0.3 -> 0.0 | 8–12 | {row['bubbles']['0.8']['count']} |" in readme
+
+    with pytest.raises(CaseError, match="not a branch of a run"):
+        validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[run])
+    (branch / "log.txt").write_text(log.replace(str(run), str(tmp_path / "elsewhere")))
+    with pytest.raises(CaseError, match="not of the validation run"):
+        validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[branch])
 
 
 def test_analyze_only_on_a_synthetic_bed_of_known_bubbles(tmp_path, monkeypatch, capsys):

@@ -217,7 +217,8 @@ def cmd_validate_paper(args) -> int:
     command = "fluidbed validate paper " + shlex.join(sys.argv[3:]) if sys.argv[1:3] == ["validate", "paper"] else None
     t_start = T_START if args.t_start is None else args.t_start
     results = validate_paper(case, run_dir, out_dir, t_end=args.t_end, t_start=t_start, analyze_only=args.analyze_only,
-                             overrides=args.set, command=command, progress=not args.quiet)
+                             overrides=args.set, command=command, progress=not args.quiet,
+                             sensitivity_runs=args.sensitivity)
     run = results["run"]
     if run["stopped_by"]:
         print(f"fluidbed: stopped by a signal ({run['stopped_by']}) at t = {run['time']:.6g} s; run the same "
@@ -309,6 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--runs", metavar="RUN", help="the run folder (default: runs/paper/K{K})")
     v.add_argument("-o", "--output", help="report folder (default: docs/validation/paper/K{K})")
     v.add_argument("--analyze-only", action="store_true", help="do not run: analyse the run folder as it is")
+    v.add_argument("--sensitivity", action="append", default=[], metavar="BRANCH",
+                   help="a branch of the run (fluidbed run --from RUN -o BRANCH --set ...) to report beside it; "
+                        "repeatable")
     v.add_argument("--device", choices=["cpu", "cuda"], help="where the particles are computed (a run can change "
                    "device when it is continued)")
     v.add_argument("-q", "--quiet", action="store_true", help="no progress output")

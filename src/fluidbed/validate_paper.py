@@ -23,6 +23,7 @@ import datetime as _dt
 import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import Sequence
 
@@ -43,6 +44,8 @@ __all__ = [
     "CASE_NAME",
     "TOLERANCE",
     "T_START",
+    "SENSITIVITY_SETTLE",
+    "sensitivity",
     "THRESHOLDS",
 ]
 
@@ -72,6 +75,11 @@ _TABLE3 = (
     ("mean_rise_velocity", "mean rise velocity", "m/s"),
     ("frequency", "bubble frequency", "1/(s m)"),
 )
+
+SENSITIVITY_SETTLE = 2.0
+"""A sensitivity run (a branch of the validation run) is analysed from this long after its branch point [s]."""
+
+_BRANCH_LINE = re.compile(r"branched from (.+?) at t = (\S+) s \((.*)\) towards t_end")
 
 _FIGURES = {
     "void_fraction_series.png": "Fig. 4-like: void-fraction snapshots, 0.1 s apart (bubbles outlined)",
@@ -192,17 +200,77 @@ def _case_info(case: Case, run_summary: dict, overrides: Sequence[str]) -> dict:
     }
 
 
+def _bubble_row(analysis: dict) -> dict:
+    """The Table 3 numbers of one analysis at each threshold (``analyze_run``'s summary)."""
+    bubbles = {f"{THRESHOLDS[0]:g}": analysis["bubbles"], **analysis["bubbles_other_thresholds"]}
+    keys = ("count", "duration", "mean_diameter", "mean_diameter_se", "mean_rise_velocity",
+            "mean_rise_velocity_se", "frequency", "frequency_se")
+    return {thr: None if b is None else {k: b.get(k) for k in keys} for thr, b in bubbles.items()}
+
+
+def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path], out_dir: str | Path,
+                height: float = HEIGHT, min_diameter: float = MIN_DIAMETER,
+                settle: float = SENSITIVITY_SETTLE) -> dict:
+    """Bubble statistics of sensitivity runs: branches of the validation run (``fluidbed run --from RUN``).
+
+    Each branch is analysed from ``settle`` [s] after its branch point to its end, and set beside the
+    validation run over a window of the same length just before the branch point (when the validation
+    run ends there, as it does when the branches start from its final checkpoint). Returns
+    {"settle", "reference" (None or {"t_start", "t_end", "bubbles"}), "branches": [{"run", "changes",
+    "t_branch", "t_start", "t_end", "bubbles", "pressure_drop", "cost"}]}; the analyses go to
+    ``out_dir/sensitivity/NAME`` (summary and crossings; no figures).
+    """
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    rows = []
+    for branch in map(Path, branches):
+        log = (branch / "log.txt").read_text(encoding="utf-8") if (branch / "log.txt").exists() else ""
+        m = _BRANCH_LINE.search(log)
+        if m is None:
+            raise CaseError(f"--sensitivity {branch}: not a branch of a run (make one with "
+                            f"fluidbed run --from {run_dir} -o {branch} --set ...)")
+        if Path(m[1]).resolve() != run_dir.resolve():
+            raise CaseError(f"--sensitivity {branch}: a branch of {m[1]}, not of the validation run {run_dir}")
+        t_branch = float(m[2])
+        lock = _lock(branch)
+        try:
+            analysis = analyze_run(branch, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
+                                   u_mf=_real_umf(case), out_dir=out_dir / "sensitivity" / branch.name,
+                                   extra_thresholds=THRESHOLDS[1:], t_start=t_branch + settle, figures=False,
+                                   movie=False)
+        finally:
+            lock.close()
+        t_end = json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"]
+        bed = analysis.get("bed") or {}
+        rows.append({"run": str(branch), "changes": m[3], "t_branch": t_branch, "t_start": t_branch + settle,
+                     "t_end": t_end, "bubbles": _bubble_row(analysis),
+                     "pressure_drop": bed.get("mean_pressure_drop"),
+                     "cost": measured_cost(log)})
+    reference = None
+    run_end = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["time"]
+    longest = max((r["t_end"] - r["t_start"] for r in rows), default=0.0)
+    if rows and longest > 0 and all(abs(r["t_branch"] - run_end) < 1e-6 for r in rows):
+        analysis = analyze_run(run_dir, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
+                               u_mf=_real_umf(case), out_dir=out_dir / "sensitivity" / "reference",
+                               extra_thresholds=THRESHOLDS[1:], t_start=run_end - longest, figures=False,
+                               movie=False)
+        bed = analysis.get("bed") or {}
+        reference = {"t_start": run_end - longest, "t_end": run_end, "bubbles": _bubble_row(analysis),
+                     "pressure_drop": bed.get("mean_pressure_drop")}
+    return {"settle": settle, "reference": reference, "branches": rows}
+
+
 # ---------------------------------------------------------------------------- the whole validation
 def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: float | None = None,
                    t_start: float = T_START, analyze_only: bool = False, overrides: Sequence[str] = (),
                    command: str | None = None, progress: bool = True, height: float = HEIGHT,
-                   min_diameter: float = MIN_DIAMETER) -> dict:
+                   min_diameter: float = MIN_DIAMETER, sensitivity_runs: Sequence[str | Path] = ()) -> dict:
     """Run (or continue) ``case`` in ``run_dir`` to ``t_end`` [s], analyse it and write the report to ``out_dir``.
 
     ``t_start`` [s]: the start-up transient left out of the analysis; ``analyze_only``: no run, the
     folder is analysed as it is (it must hold the same case and no process may be working in it);
     ``overrides``: the ``--set`` settings, for the report; ``height`` [m] and ``min_diameter`` [m]: the
-    bubble measuring height and size filter (the paper's by default). Returns the results (as in
+    bubble measuring height and size filter (the paper's by default); ``sensitivity_runs``: branches of the
+    run (:func:`sensitivity`), reported beside it. Returns the results (as in
     results.json); when a signal stopped the run, only {"run": ...} with its ``stopped_by``, and no report.
     """
     if not (math.isfinite(t_start) and t_start >= 0.0):
@@ -257,6 +325,8 @@ def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: 
         "figures": [os.path.relpath(p, out_dir) for p in analysis["files"]["figures"]],
         "analysis_notes": analysis["notes"],
     }
+    if sensitivity_runs:
+        results["sensitivity"] = sensitivity(case, run_dir, sensitivity_runs, out_dir, height, min_diameter)
     write_report(results, out_dir)
     return results
 
@@ -292,6 +362,37 @@ def _table2_lines(results: dict) -> list[str]:
                      f"| {_frac(r['paper_load']) if r['paper_load'] else '—'} "
                      f"| {'—' if measured is None else f'{measured:.3g} s'} "
                      f"| {_frac(r['measured_load']) if r['measured_load'] else '—'} |")
+    return lines
+
+
+def _sensitivity_lines(results: dict) -> list[str]:
+    sens = results.get("sensitivity")
+    if not sens:
+        return []
+    lines = ["## Sensitivity runs: branches of this run", "",
+             f"Each branch continues this run from its checkpoint with the keys named changed (`fluidbed run --from "
+             f"{results['run_dir']} -o BRANCH --set KEY=VALUE ...`) and is analysed from {sens['settle']:g} s after "
+             "the branch point, so the statistics start from the same developed bed. Means ± SE, bubbles crossing "
+             "the measuring height after the size filter:", ""]
+    for thr in (f"{t:g}" for t in THRESHOLDS):
+        lines += [f"ε ≥ {thr}:", "", "| run | changed | window [s] | n | D_b [m] | u_b [m/s] | f [1/(s m)] |",
+                  "|---|---|---|---|---|---|---|"]
+        rows = [("this run, whole window", "—", results["bubbles"].get(thr), results["settings"]["t_start"],
+                 results["run"]["time"])]
+        if sens["reference"]:
+            ref = sens["reference"]
+            rows.append(("this run, just before the branches", "—", ref["bubbles"].get(thr), ref["t_start"],
+                         ref["t_end"]))
+        rows += [(f"`{b['run']}`", b["changes"], b["bubbles"].get(thr), b["t_start"], b["t_end"])
+                 for b in sens["branches"]]
+        for name, changes, st, t0, t1 in rows:
+            if not st or not st.get("count"):
+                lines.append(f"| {name} | {changes} | {t0:.4g}–{t1:.4g} | 0 | — | — | — |")
+                continue
+            cells = [f"{_num(st[k], '.3g')} ± {_num(st[k + '_se'], '.2g')}"
+                     for k in ("mean_diameter", "mean_rise_velocity", "frequency")]
+            lines.append(f"| {name} | {changes} | {t0:.4g}–{t1:.4g} | {st['count']} | " + " | ".join(cells) + " |")
+        lines.append("")
     return lines
 
 
@@ -355,6 +456,7 @@ def _readme(results: dict) -> str:
         f"ratio {_num(p['ratio'], '.4f')}; without the gas head ρf g lz = {p['gas_head']:.4g} Pa: "
         f"{_num(p['ratio_without_head'], '.4f')}.",
         "",
+        *_sensitivity_lines(results),
         "## Table 2 of fluidbed: particles and cost against K",
         "",
         *_table2_lines(results),
