@@ -6,9 +6,12 @@ import numpy as np
 import pytest
 
 from fluidbed.bed import PackedBed
+from fluidbed.coupling import regrid_gas_state
 from fluidbed.case import case_from_dict
 from fluidbed.correlations import ergun_pressure_gradient, umf_wen_yu
 from fluidbed.gas.drag import terminal_velocity
+from fluidbed.gas.grid import Grid2D, interpolate_on_grid, sum_to_nearest
+from fluidbed.gas.solver import face_void_fraction
 from fluidbed.similarity import scale
 from fluidbed.simulation import Simulation
 
@@ -141,3 +144,37 @@ def test_virtual_particle_falls_like_the_real_one(method):
     while sim.dem.pos[0, 2] > 0.15:
         sim.advance()
     assert -sim.dem.vel[0, 2] == pytest.approx(u_t_real, rel=0.02)
+
+
+# --- moving a gas state onto another grid (branches with a new gas grid) -------------------------------
+
+
+def test_regrid_keeps_a_uniform_superficial_flow_and_a_linear_pressure():
+    """eps_f w = U0 everywhere and u = 0 on the old grid stay exactly so on the new one, whatever the void
+    fractions of either; a pressure linear in x and z is reproduced at new centres inside the old ones."""
+    rng = np.random.default_rng(7)
+    old, new = Grid2D(8, 32, 0.05, 0.2, 0.012), Grid2D(4, 16, 0.05, 0.2, 0.012)
+    eps_old, eps_new = rng.uniform(0.4, 1.0, old.shape), rng.uniform(0.4, 1.0, new.shape)
+    eps_u_old, eps_w_old = face_void_fraction(eps_old)
+    x, z = np.meshgrid(old.x_centres, old.z_centres, indexing="ij")
+    gas = {"u": np.zeros((9, 32)), "w": 0.7 / eps_w_old, "p": 1000.0 - 3000.0 * z + 40.0 * x, "eps": eps_old}
+    out = regrid_gas_state(gas, old, new, eps_new)
+    _, eps_w_new = face_void_fraction(eps_new)
+    assert out["u"].shape == (5, 16) and out["w"].shape == (4, 17) and out["eps"] is eps_new
+    assert np.all(out["u"] == 0.0)
+    assert np.allclose(eps_w_new * out["w"], 0.7, rtol=1e-13)
+    xn, zn = np.meshgrid(new.x_centres, new.z_centres, indexing="ij")
+    assert np.allclose(out["p"], 1000.0 - 3000.0 * zn + 40.0 * xn, rtol=0, atol=1e-9)
+
+
+def test_interpolation_clamps_outside_and_sum_to_nearest_keeps_the_total():
+    x, z = np.array([0.0, 1.0]), np.array([0.0, 2.0])
+    values = np.array([[0.0, 2.0], [1.0, 3.0]])  # v = x + z
+    got = interpolate_on_grid(values, x, z, np.array([-1.0, 0.5, 2.0]), np.array([1.0, 5.0]))
+    assert np.allclose(got, [[1.0, 2.0], [1.5, 2.5], [2.0, 3.0]])
+    rng = np.random.default_rng(3)
+    pending = rng.normal(size=(9, 32))
+    old, new = Grid2D(8, 32, 0.05, 0.2, 0.012), Grid2D(3, 11, 0.05, 0.2, 0.012)
+    moved = sum_to_nearest(pending, old.x_faces, old.z_centres, new.x_faces, new.z_centres, (1, 2), (0, 10))
+    assert moved.shape == (4, 11) and moved.sum() == pytest.approx(pending.sum(), abs=1e-12)
+    assert np.all(moved[0] == 0.0) and np.all(moved[-1] == 0.0)  # only the solved (interior) faces

@@ -216,11 +216,33 @@ def test_branch_takes_the_new_spring_time_step_and_wall_friction(straight, halfw
     assert "contact.stiffness 800.0 -> 1600.0" in log and "walls.front.friction None -> 0.0" in log
 
 
-def test_a_branch_keeps_the_particles_and_the_grid(halfway, tmp_path):
+@pytest.mark.parametrize("nx, nz", [(8, 32), (2, 8), (4, 23)])
+def test_a_branch_onto_another_gas_grid(halfway, tmp_path, nx, nz):
+    """The gas fields move onto the new grid and the run continues: on a grid at least as fine in z the
+    first pressure drop is the source's last within 2 % (a grid with taller cells measures it at a higher
+    first cell centre, inside this 12 mm bed: not comparable), and the drag momentum exchanged with the
+    particles still balances to round-off, the pending part remapped without loss."""
+    source = read_checkpoint(halfway / "checkpoint.npz")
+    pending = [float(source["cpl_correction_u"].sum()), float(source["cpl_correction_w"].sum())]
+    branch = tmp_path / "branch"
+    summary = branch_run(halfway, tiny(gas={"nx": nx, "nz": nz}), branch, progress=False, figures=False)
+    state = read_checkpoint(branch / "checkpoint.npz")
+    assert state["cpl_gas_p"].shape == (nx, nz) and state["cpl_gas_u"].shape == (nx + 1, nz)
+    if nz >= 16:
+        before = read_frames(halfway, groups=("bed",))["bed"]["pressure_drop"][-1]
+        after = read_frames(branch, groups=("bed",))["bed"]["pressure_drop"][0]
+        assert after == pytest.approx(before, rel=0.02)
+    balance = summary["momentum_balance_Ns"]
+    total = np.sum([balance[k] for k in ("particles", "gas", "pending", "boundaries")], axis=0)
+    assert np.all(np.abs(total) <= 1e-9 * np.abs(balance["particles"]).max())
+    assert np.any(np.abs(pending) > 0)  # there was pending momentum to carry over
+
+
+def test_a_branch_keeps_the_particles_and_the_domain(halfway, tmp_path):
     with pytest.raises(CaseError, match=r"particles\.diameter = 0\.004 in .*0\.005 requested"):
         branch_run(halfway, tiny(particles={"diameter": 5e-3}), tmp_path / "a", progress=False)
-    with pytest.raises(CaseError, match=r"gas\.nz"):
-        branch_run(halfway, tiny(gas={"nz": 20}), tmp_path / "b", progress=False)
+    with pytest.raises(CaseError, match=r"domain\.lz"):
+        branch_run(halfway, tiny(domain={"lz": 0.25}), tmp_path / "b", progress=False)
     with pytest.raises(CaseError, match=r"--t-end = 0\.01 s: the branch starts at the checkpoint's t = 0\.023"):
         branch_run(halfway, tiny(), tmp_path / "c", t_end=0.01, progress=False)
     assert not (tmp_path / "a").exists() and not (tmp_path / "c").exists()

@@ -27,7 +27,7 @@ from numba import njit, prange
 
 from .dem.system import DEMSystem
 from .gas.drag import drag_coefficient_per_volume, drag_law_code
-from .gas.grid import Grid2D
+from .gas.grid import Grid2D, interpolate_on_grid, sum_to_nearest
 from .gas.solver import GasSolver, face_void_fraction
 from .gas.void_fraction import (
     interpolate_cells_to_particles,
@@ -290,10 +290,40 @@ class GasCoupling:
                 "exchanged_gas": self.exchanged_gas.copy(), "exchanged_boundaries": self.exchanged_boundaries.copy(),
                 **{f"gas_{k}": v for k, v in self.solver.state_dict().items()}}
 
-    def load_state_dict(self, state: dict) -> None:
-        self.correction_u = np.array(state["correction_u"])
-        self.correction_w = np.array(state["correction_w"])
+    def load_state_dict(self, state: dict, regrid: bool = False) -> None:
+        """Restore a :meth:`state_dict`. ``regrid``: a state of another grid over the same domain is moved
+        onto this one (:func:`regrid_gas_state`; the pending drag momentum goes to the nearest solved face,
+        so the momentum balance still closes); the particles must be loaded first."""
+        gas = {k[4:]: v for k, v in state.items() if k.startswith("gas_")}
+        correction_u, correction_w = np.array(state["correction_u"]), np.array(state["correction_w"])
+        old_shape = np.shape(gas["p"])
+        if regrid and old_shape != self.grid.shape:
+            new = self.grid
+            old = Grid2D(old_shape[0], old_shape[1], new.lx, new.lz, new.depth)
+            gas = regrid_gas_state(gas, old, new, self.particles.void_fraction(self.eps_min))
+            correction_u = sum_to_nearest(correction_u, old.x_faces, old.z_centres, new.x_faces, new.z_centres,
+                                          (1, new.nx - 1), (0, new.nz - 1))
+            correction_w = sum_to_nearest(correction_w, old.x_centres, old.z_faces, new.x_centres, new.z_faces,
+                                          (0, new.nx - 1), (1, new.nz))
+        self.correction_u, self.correction_w = correction_u, correction_w
         self.exchanged_particles = np.array(state["exchanged_particles"])
         self.exchanged_gas = np.array(state["exchanged_gas"])
         self.exchanged_boundaries = np.array(state["exchanged_boundaries"])
-        self.solver.load_state_dict({k[4:]: v for k, v in state.items() if k.startswith("gas_")})
+        self.solver.load_state_dict(gas)
+
+
+def regrid_gas_state(gas: dict, old: Grid2D, new: Grid2D, eps: np.ndarray) -> dict:
+    """The gas state {u, w, p, eps} of grid ``old`` moved onto grid ``new`` (same domain), where the void
+    fraction is ``eps`` (from the particles, on ``new``).
+
+    The superficial velocities eps_f u, eps_f w (continuous across void-fraction jumps) and the pressure
+    are interpolated bilinearly (:func:`fluidbed.gas.grid.interpolate_on_grid`); u and w are the
+    superficial velocities over the new face void fractions. The next gas step's projection makes the
+    field divergence-consistent on the new grid.
+    """
+    eps_u_old, eps_w_old = face_void_fraction(np.asarray(gas["eps"]))
+    eps_u, eps_w = face_void_fraction(eps)
+    u = interpolate_on_grid(eps_u_old * gas["u"], old.x_faces, old.z_centres, new.x_faces, new.z_centres) / eps_u
+    w = interpolate_on_grid(eps_w_old * gas["w"], old.x_centres, old.z_faces, new.x_centres, new.z_faces) / eps_w
+    p = interpolate_on_grid(np.asarray(gas["p"]), old.x_centres, old.z_centres, new.x_centres, new.z_centres)
+    return {"u": u, "w": w, "p": p, "eps": eps}

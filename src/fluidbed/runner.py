@@ -175,19 +175,20 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
         lock.close()
 
 
-BRANCH_FIXED = ("domain.", "particles.", "similarity.", "gas.nx", "gas.nz", "gas.enabled")
-"""Keys (dotted prefixes) a branch keeps from its source: they fix the particles and the gas grid in the checkpoint."""
+BRANCH_FIXED = ("domain.", "particles.", "similarity.", "gas.enabled")
+"""Keys (dotted prefixes) a branch keeps from its source: they fix the particles in the checkpoint and the domain."""
 
 
 def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = None, progress: bool = True,
                figures: bool = True, stream=None) -> dict:
     """A new run of ``case`` in ``outdir``, started from the checkpoint of the run folder ``source``.
 
-    ``case`` is the source's case with some keys changed (contact, walls, drag law, gas properties,
-    time step, output): a sensitivity run from the same developed bed, without a new start-up. The
-    keys of :data:`BRANCH_FIXED` must be the source's. The time step is the new case's (so a new
-    spring or ``time.steps_per_contact`` takes effect); everything else -- particles, contact
-    history, gas fields, simulated time -- is the checkpoint's. Frames start at the checkpoint's
+    ``case`` is the source's case with some keys changed (contact, walls, drag law, gas properties and
+    grid, time step, output): a sensitivity run from the same developed bed, without a new start-up.
+    The keys of :data:`BRANCH_FIXED` must be the source's. The time step is the new case's (so a new
+    spring or ``time.steps_per_contact`` takes effect); a new gas grid gets the checkpoint's gas
+    fields interpolated onto it (:func:`fluidbed.coupling.regrid_gas_state`); everything else --
+    particles, contact history, simulated time -- is the checkpoint's. Frames start at the checkpoint's
     time; the log names the source and the changed keys. Without changes the branch continues the
     source exactly as ``resume_run`` would (bit for bit with one thread).
     """
@@ -217,7 +218,7 @@ def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = Non
         sim = Simulation(scaled, bed=_checkpoint_bed(state, checkpoint))
         dt = sim.dem.dt  # the new case's step; the checkpoint carries the source's
         try:
-            sim.load_state_dict(state)
+            sim.load_state_dict(state, regrid=True)
         except (KeyError, ValueError) as exc:
             raise CheckpointError(f"{checkpoint}: does not match the branch's case ({exc})") from None
         sim.dem.dt = dt

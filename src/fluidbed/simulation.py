@@ -214,7 +214,9 @@ class Simulation:
         state.update(time=self.time, n_advances=self.n_advances)
         return state
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict, regrid: bool = False) -> None:
+        """Restore a :meth:`state_dict`; ``regrid``: the gas state may be of another grid over the same
+        domain (it is interpolated onto this one: :meth:`GasCoupling.load_state_dict`)."""
         n = np.shape(state["dem_pos"])[0]
         if n != self.dem.n:
             raise ValueError(f"the checkpoint holds {n} particles, this simulation {self.dem.n}")
@@ -222,7 +224,7 @@ class Simulation:
             raise ValueError("the checkpoint and this simulation differ in whether the gas is solved")
         self.dem.load_state_dict({k[4:]: v for k, v in state.items() if k.startswith("dem_")})
         if self.coupling is not None:
-            self.coupling.load_state_dict({k[4:]: v for k, v in state.items() if k.startswith("cpl_")})
+            self.coupling.load_state_dict({k[4:]: v for k, v in state.items() if k.startswith("cpl_")}, regrid)
         self.time = float(state["time"])
         self.n_advances = int(state["n_advances"])
 

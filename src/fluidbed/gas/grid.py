@@ -81,3 +81,31 @@ class Grid2D:
     def z_faces(self) -> np.ndarray:
         """z-face coordinates, shape (nz + 1,) [m]; z_faces[0] = 0, z_faces[nz] = lz."""
         return np.arange(self.nz + 1) * self.dz
+
+
+def interpolate_on_grid(values: np.ndarray, x: np.ndarray, z: np.ndarray, new_x: np.ndarray,
+                        new_z: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of ``values`` (len(x), len(z)) at the points (new_x x new_z).
+
+    Linear along z, then along x (the tensor product is the bilinear interpolant). Points outside
+    the old points' range take the value at the nearest edge (no extrapolation); linear fields are
+    reproduced exactly inside it.
+    """
+    along_z = np.array([np.interp(new_z, z, row) for row in values])
+    return np.array([np.interp(new_x, x, column) for column in along_z.T]).T
+
+
+def sum_to_nearest(values: np.ndarray, x: np.ndarray, z: np.ndarray, new_x: np.ndarray, new_z: np.ndarray,
+                   keep_x: tuple[int, int], keep_z: tuple[int, int]) -> np.ndarray:
+    """Each value at (x[i], z[k]) added to the nearest of the points (new_x x new_z), restricted to the
+    index ranges ``keep_x`` and ``keep_z`` (inclusive): a remap that keeps the total sum exactly."""
+    def nearest(old, new, keep):
+        j = np.searchsorted(new, old)
+        j = np.clip(j, 1, new.size - 1)
+        j -= (old - new[j - 1]) < (new[j] - old)
+        return np.clip(j, keep[0], keep[1])
+
+    i, k = np.meshgrid(nearest(x, new_x, keep_x), nearest(z, new_z, keep_z), indexing="ij")
+    out = np.zeros((new_x.size, new_z.size))
+    np.add.at(out, (i, k), values)
+    return out
