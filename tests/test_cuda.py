@@ -121,6 +121,25 @@ def test_host_views_are_read_only():
     np.testing.assert_allclose(_by_id(gpu, "vel"), _by_id(cpu, "vel"), rtol=0, atol=1e-12)
 
 
+def test_the_packed_bed_is_made_on_the_case_device(monkeypatch):
+    """create_bed fills, settles, trims (height mode) and settles again on the case's device: with the
+    settling cut to 20 steps (the simulator is slow), the GPU-made bed is the CPU-made one to 1e-13 m."""
+    import fluidbed.bed
+
+    engines = []
+
+    def short_settle(system, duration, progress=None):
+        engines.append(type(system).__name__)
+        system.step(20)
+
+    monkeypatch.setattr(fluidbed.bed, "settle", short_settle)
+    data = small_case_dict(particles={"count": None, "bed_height": 0.008})
+    beds = [create_bed(scale(case_from_dict(dict(data, device=device))), use_cache=False) for device in ("cpu", "cuda")]
+    assert engines == ["DEMSystem", "DEMSystem", "CudaDEMSystem", "CudaDEMSystem"]
+    assert 20 < beds[0].n == beds[1].n
+    np.testing.assert_allclose(beds[1].pos, beds[0].pos, rtol=0, atol=1e-13)
+
+
 def _coupled_pair(**tables):
     data = small_case_dict(particles={"count": 60}, time={"settle_time": 0.05}, gas={"coupling_interval": 10}, **tables)
     cpu = scale(case_from_dict(data))

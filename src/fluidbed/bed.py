@@ -20,7 +20,7 @@ from .dem.fill import lattice_fill, settle
 from .dem.system import ContactParameters, DEMSystem
 from .similarity import PACKING_FRACTION, ScaledCase
 
-__all__ = ["PackedBed", "contact_parameters", "create_bed", "bed_cache_dir", "fill_count", "HEIGHT_MODE_EXTRA"]
+__all__ = ["PackedBed", "contact_parameters", "create_bed", "dem_system_class", "bed_cache_dir", "fill_count", "HEIGHT_MODE_EXTRA"]
 
 
 @dataclass
@@ -49,6 +49,19 @@ def contact_parameters(scaled: ScaledCase) -> ContactParameters:
         wall_friction=tuple(mu for _, mu in walls),
         wall_active=(True, True, True, True, True, case.domain.lid),
     )
+
+
+def dem_system_class(device: str) -> type[DEMSystem]:
+    """The DEM engine of a device: :class:`DEMSystem` ("cpu") or :class:`fluidbed.cuda.dem.CudaDEMSystem`
+    ("cuda"; raises :class:`fluidbed.cuda.CudaUnavailable` without a usable GPU)."""
+    if device == "cuda":
+        from .cuda import check_available
+
+        check_available()
+        from .cuda.dem import CudaDEMSystem
+
+        return CudaDEMSystem
+    return DEMSystem
 
 
 def bed_cache_dir() -> Path:
@@ -93,7 +106,7 @@ def fill_count(scaled: ScaledCase) -> int:
 
 
 def create_bed(scaled: ScaledCase, use_cache: bool = True, progress=None) -> PackedBed:
-    """Fill and settle the virtual bed of ``scaled`` (or load it from the cache).
+    """Fill and settle the virtual bed of ``scaled`` (or load it from the cache), on the case's device.
 
     Count mode: exactly ``scaled.count`` particles. Height mode: an estimate of the count for
     the static height (solids fraction 0.6) plus 15 % is filled and settled, the particles
@@ -111,12 +124,13 @@ def create_bed(scaled: ScaledCase, use_cache: bool = True, progress=None) -> Pac
     radius = _radii(scaled, n, rng)
     pos = lattice_fill(box, n, 2.0 * radius.max(), rng)
     contact = contact_parameters(scaled)
-    system = DEMSystem(box, pos, radius, case.particles.density, contact=contact, dt=scaled.dt)
+    engine = dem_system_class(case.device)
+    system = engine(box, pos, radius, case.particles.density, contact=contact, dt=scaled.dt)
     settle(system, max(case.time.settle_time, 0.05), progress=progress)
     if scaled.bed_height is not None:
         keep = system.pos[:, 2] + system.radius <= scaled.bed_height
-        system = DEMSystem(box, system.pos[keep], system.radius[keep], case.particles.density,
-                           contact=contact, dt=scaled.dt)
+        system = engine(box, system.pos[keep], system.radius[keep], case.particles.density,
+                        contact=contact, dt=scaled.dt)
         settle(system, 0.25 * max(case.time.settle_time, 0.05), progress=progress)
     bed = PackedBed(system.by_id(system.pos), system.by_id(system.radius))
     if use_cache:

@@ -30,9 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .bed import PackedBed, contact_parameters, create_bed
+from .bed import PackedBed, contact_parameters, create_bed, dem_system_class
 from .coupling import GasCoupling
-from .dem.system import DEMSystem
 from .gas.grid import Grid2D
 from .gas.solver import GasSolver, GasSolverDivergence
 from .io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
@@ -68,15 +67,7 @@ class Simulation:
         if bed is None:
             bed = create_bed(scaled, use_cache=use_cache, progress=progress)
         self.box = np.array([case.domain.lx, case.domain.ly, case.domain.lz])
-        system = DEMSystem
-        if case.device == "cuda":
-            from .cuda import check_available
-
-            check_available()
-            from .cuda.dem import CudaDEMSystem
-
-            system = CudaDEMSystem
-        self.dem = system(self.box, bed.pos, bed.radius, case.particles.density,
+        self.dem = dem_system_class(case.device)(self.box, bed.pos, bed.radius, case.particles.density,
                           contact=contact_parameters(scaled), dt=scaled.dt)
         self.grid = None
         self.coupling = None
