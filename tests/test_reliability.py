@@ -593,6 +593,8 @@ def test_fluidbed_analyze_reads_the_run_folder(straight, capsys):
     assert late["inputs"]["t_start"] == 0.03
     assert 0 < late["bed"]["n_samples"] < summary["bed"]["n_samples"]
     assert late["bed"]["duration"] <= T_END - 0.03 + 1e-9 < summary["bed"]["duration"]
+    assert main(["analyze", str(straight), "--t-start", "5"]) == 2
+    assert "t_start = 5 s: the run's frames end at t = 0.05" in capsys.readouterr().err
 
 
 def test_read_frames_as_xarray(straight):

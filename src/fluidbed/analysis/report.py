@@ -167,6 +167,10 @@ def analyze_run(
     # ------------------------------------------------------------------ gas frames
     kept_eps: dict[int, np.ndarray] = {}
     gas_t = run.gas_time
+    last = max((float(t[-1]) for t in (gas_t, run.bed_time) if t is not None and t.size), default=None)
+    if t_start is not None and last is not None and t_start >= last:
+        raise ValueError(f"t_start = {t_start:g} s: the run's frames end at t = {last:.6g} s "
+                         "(allowed: an earlier time)")
     have_gas = gas_t is not None and gas_t.size > 0 and run.x_c is not None and run.z_c is not None
     signals = None
     if have_gas:
