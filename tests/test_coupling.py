@@ -72,11 +72,15 @@ def test_fluidized_bed_carries_its_weight(packed_bed):
     """Time-mean pressure drop of a bubbling bed = M g / A (walls frictionless, so they carry nothing)."""
     sim = Simulation(scale(small_case(2.0 * U_MF, wall_friction=0.0)), bed=packed_bed)
     sim.run(0.3)
-    samples = []
+    samples, loads = [], []
     while sim.time < 2.3:
         sim.advance()
         samples.append(sim.pressure_drop() - _gas_head(sim))
+        loads.append(sim.distributor_load())
     assert np.mean(samples) == pytest.approx(_bed_weight_over_area(sim), rel=0.05)
+    # what the gas does not carry rests on the distributor (particles raining down between bubbles)
+    assert 0.01 < np.mean(loads) / _bed_weight_over_area(sim) < 0.2
+    assert np.mean(samples) + np.mean(loads) == pytest.approx(_bed_weight_over_area(sim), rel=0.05)
     # the bed did expand: it is fluidized, not a packed bed at a high flow
     assert sim.bed_height() > 1.1 * float(np.quantile(packed_bed.pos[:, 2] + packed_bed.radius, 0.99))
     # momentum given to the particles by drag is taken from the gas (or the boundaries), to round-off

@@ -68,6 +68,23 @@ def test_resting_sphere_overlap_is_weight_over_stiffness():
     assert overlap == pytest.approx(MASS * 9.81 / 800.0, rel=0.01)
 
 
+def test_a_bed_at_rest_rests_its_whole_weight_on_the_floor():
+    """With frictionless walls nothing but the floor can hold the bed up: at rest its elastic normal load
+    is M g (0.2 %), the lid carries nothing; a lone sphere at rest loads the floor with m g."""
+    box = np.array([0.02, 0.012, 0.06])
+    contact = ContactParameters(restitution=0.3, friction=0.3, wall_restitution=(0.3,) * 6, wall_friction=(0.0,) * 6)
+    rng = np.random.default_rng(5)
+    s = DEMSystem(box, lattice_fill(box, 60, D, rng), R, RHO, contact=contact)
+    settle(s, 0.6)
+    assert np.abs(s.vel).max() < 1e-3  # at rest
+    weight = float(np.sum(s.mass)) * 9.81
+    assert s.wall_normal_load(4) == pytest.approx(weight, rel=2e-3)
+    assert s.wall_normal_load(5) == 0.0
+    lone = DEMSystem(box, np.array([[0.01, 0.006, R]]), R, RHO, contact=contact)
+    settle(lone, 0.2)
+    assert lone.wall_normal_load(4) == pytest.approx(MASS * 9.81, rel=1e-3)
+
+
 def test_oblique_sliding_impact_spin():
     """A sphere that slides throughout leaves with w r = 5/2 mu (1 + e) v_n (Coulomb impulse)."""
     e, mu, vn, vt = 0.9, 0.3, 0.5, 5.0

@@ -173,6 +173,27 @@ def test_resume_with_two_threads_and_across_thread_counts(straight, tmp_path):
         assert_same_state(state_of(run_a), state_of(straight))
 
 
+def test_a_run_from_before_the_distributor_load_resumes_with_it(tmp_path):
+    """Frames written without /bed/distributor_load (fluidbed before it) get it on resume: NaN for the old
+    rows, the load from then on; the analysis averages the rows that have it."""
+    import h5py
+
+    run = tmp_path / "run"
+    run_case(tiny(), run, t_end=0.023, progress=False, figures=False)
+    with h5py.File(run / "frames.h5", "a") as f:
+        del f["bed"]["distributor_load"]
+        n_old = f["bed"]["time"].shape[0]
+    resume_run(run, progress=False, figures=False)
+    bed = read_frames(run, groups=("bed",))["bed"]
+    load = bed["distributor_load"]
+    assert load.shape == bed["time"].shape and np.all(np.isnan(load[:n_old]))
+    assert np.all(np.isfinite(load[n_old:])) and np.all(load[n_old:] >= 0.0) and load[n_old:].max() > 0.0
+    from fluidbed.analysis.report import analyze_run
+
+    summary = analyze_run(run, height=0.05, min_diameter=0.01, figures=False, movie=False)
+    assert summary["bed"]["mean_distributor_load"] == pytest.approx(float(np.mean(load[n_old:])))
+
+
 # --- branches: a new run from another run's checkpoint ---------------------------------------------
 
 

@@ -100,6 +100,13 @@ class Simulation:
         """Height below which 99 % of the particle tops lie [m]."""
         return float(np.quantile(self.dem.pos[:, 2] + self.dem.radius, 0.99))
 
+    def distributor_load(self) -> float:
+        """Normal contact force of the bottom wall (the distributor) on the particles per bed area [Pa]:
+        the part of the bed's weight that the gas does not carry (its time mean; see
+        :meth:`DEMSystem.wall_normal_load`). In a fluidized bed with frictionless walls, time-averaged,
+        pressure drop (less the gas head) + distributor load = the buoyant weight per area."""
+        return self.dem.wall_normal_load(4) / (self.box[0] * self.box[1])
+
     def particles_by_id(self) -> tuple[np.ndarray, np.ndarray]:
         return self.dem.by_id(self.dem.pos), self.dem.by_id(self.dem.vel)
 
@@ -229,7 +236,7 @@ class FrameReporter:
         self.frame_interval = frame_interval
         self.particle_interval = particle_interval
         self.vtk = vtk
-        self._bed: list[tuple[float, float, float]] = []
+        self._bed: list[tuple[float, float, float, float]] = []
         self._resumed: dict | None = None
 
     def resume_from(self, state: dict) -> None:
@@ -247,6 +254,7 @@ class FrameReporter:
             self.next_gas = self.next_particles = -math.inf
             self._write(sim, force=True)
             return
+        self.file.add_series("bed", "distributor_load")  # frames written before fluidbed recorded it
         counts = self.file.counts()
         self.next_gas = self._resumed.get("frames_next_gas", counts.get("gas", 0) * self.frame_interval)
         self.next_particles = self._resumed.get("frames_next_particles",
@@ -257,8 +265,8 @@ class FrameReporter:
 
     def _flush_bed(self) -> None:
         if self._bed:
-            t, dp, h = zip(*self._bed)
-            self.file.append("bed", time=t, pressure_drop=dp, height=h)
+            t, dp, h, load = zip(*self._bed)
+            self.file.append("bed", time=t, pressure_drop=dp, height=h, distributor_load=load)
             self._bed.clear()
 
     def _write(self, sim: Simulation, force: bool = False) -> None:
@@ -278,7 +286,7 @@ class FrameReporter:
             self.next_particles = (math.floor(sim.time / self.particle_interval + 1e-9) + 1) * self.particle_interval
 
     def update(self, sim: Simulation) -> None:
-        self._bed.append((sim.time, sim.pressure_drop(), sim.bed_height()))
+        self._bed.append((sim.time, sim.pressure_drop(), sim.bed_height(), sim.distributor_load()))
         if sim.time >= min(self.next_gas, self.next_particles) - 1e-12:
             self._write(sim)
 

@@ -496,6 +496,7 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
     t = bed_series["time"].tolist()
     dp = (bed_series["pressure_drop"] - head).tolist()
     h = bed_series["height"].tolist()
+    load = bed_series["distributor_load"].tolist()
     state = read_checkpoint(Path(run_dir) / "checkpoint.npz")
     steps, gas_steps, t_run = int(state["dem_n_steps"]), int(state["n_advances"]), float(state["time"])
     cost = measured_cost((Path(run_dir) / "log.txt").read_text(encoding="utf-8"))
@@ -503,6 +504,7 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
     n = info["count"]
     stats = block_standard_error(t, dp, startup, t_end)
     height = time_mean(t, h, startup, t_end)
+    load_mean = time_mean(t, load, startup, t_end)
     ts, dps = _decimate(t, dp, 0.002)
     _, hs = _decimate(t, h, 0.002)
     in_window = [y for x, y in zip(t, dp) if startup < x <= t_end]
@@ -511,6 +513,7 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
         "dp": stats["mean"], "dp_stderr": stats["stderr"], "block_length": stats["block_length"],
         "n_blocks": stats["n_blocks"], "stderr_by_block_length": stats["by_length"],
         "dp_over_weight": stats["mean"] / weight, "dp_std": float(np.std(in_window)),
+        "distributor_load": load_mean, "distributor_load_over_weight": load_mean / weight,
         "bed_height_mean": height, "expansion": height / info["static_height"],
         "gas_steps": gas_steps, "dem_steps": steps, "substeps_mean": steps / max(gas_steps, 1),
         "wall_s": wall, "run_legs": len(cost["legs"]), "simulated_s": t_run,
@@ -726,16 +729,18 @@ def _dur(s: float) -> str:
 
 def _run_table(results: dict) -> list[str]:
     lines = ["| K | method | N | d [mm] | cell/d | depth/d | static height/d | weight [Pa] | U_mf fit [m/s] "
-             "| U_mf / Wen-Yu | fluidized dP [Pa] | dP / weight | window [s] | expansion H/H0 |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| U_mf / Wen-Yu | fluidized dP [Pa] | dP / weight | distributor load / weight | window [s] "
+             "| expansion H/H0 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["runs"]:
         f, p = r["fluidized"], r["packed"]
+        load = f.get("distributor_load_over_weight")
         lines.append(
             f"| {r['K']:g} | {r['label']} | {r['count']:,} | {1e3 * r['diameter']:.0f} | {r['cell_over_d']:.0f} "
             f"| {r['depth_over_d']:.0f} | {r['static_height_over_d']:.1f} | {r['weight_Pa']:.2f} "
             f"| {p['umf']:.4f} | {p['umf'] / r['umf_wen_yu']:.3f} | {f['dp']:.2f} ± {f['dp_stderr']:.2f} "
-            f"| {f['dp_over_weight']:.4f} | {f['startup']:g}–{f['startup'] + f['window']:.2f} "
-            f"| {f['expansion']:.2f} |")
+            f"| {f['dp_over_weight']:.4f} | {'—' if load is None else f'{load:.4f}'} "
+            f"| {f['startup']:g}–{f['startup'] + f['window']:.2f} | {f['expansion']:.2f} |")
     return lines
 
 

@@ -171,15 +171,18 @@ def pressure_check(case: Case, bed: dict | None, bed_weight: float) -> dict:
     """The mean pressure drop of ``analyze_run``'s ``bed`` [Pa] against the bed weight M g / A [Pa].
 
     The pressure drop is distributor minus outlet, so it holds the gas head rho_f,L g lz too; the ratio
-    is given with and without it.
+    is given with and without it. The mean distributor load [Pa] (the weight the gas does not carry,
+    :meth:`fluidbed.simulation.Simulation.distributor_load`) is given as a ratio too, when recorded.
     """
     head = scale(case).gas_density * G * case.domain.lz
     dp = None if bed is None else bed.get("mean_pressure_drop")
+    load = None if bed is None else bed.get("mean_distributor_load")
     return {
         "mean_pressure_drop": dp, "std_pressure_drop": None if bed is None else bed.get("std_pressure_drop"),
-        "bed_weight": bed_weight, "gas_head": head,
+        "bed_weight": bed_weight, "gas_head": head, "mean_distributor_load": load,
         "ratio": None if dp is None else dp / bed_weight,
         "ratio_without_head": None if dp is None else (dp - head) / bed_weight,
+        "distributor_load_ratio": None if load is None else load / bed_weight,
     }
 
 
@@ -454,7 +457,10 @@ def _readme(results: dict) -> str:
         f"- mean pressure drop (distributor − outlet) {_num(p['mean_pressure_drop'], '.5g')} Pa "
         f"(std {_num(p['std_pressure_drop'])} Pa) against the bed weight M g / A = {p['bed_weight']:.5g} Pa: "
         f"ratio {_num(p['ratio'], '.4f')}; without the gas head ρf g lz = {p['gas_head']:.4g} Pa: "
-        f"{_num(p['ratio_without_head'], '.4f')}.",
+        f"{_num(p['ratio_without_head'], '.4f')}"
+        + ("" if p.get("distributor_load_ratio") is None else
+           f"; the distributor carries {_num(p['distributor_load_ratio'], '.4f')} of the weight (mean contact load "
+           f"{_num(p['mean_distributor_load'], '.4g')} Pa, over the part of the run that recorded it)") + ".",
         "",
         *_sensitivity_lines(results),
         "## Table 2 of fluidbed: particles and cost against K",

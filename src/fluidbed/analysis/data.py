@@ -8,7 +8,7 @@ Layout (written by :mod:`fluidbed.io`; SI units)::
     /gas/time (nt), /gas/eps (nt, nx, nz), /gas/p (nt, nx, nz)
     /particles/time (nf), /particles/pos (nf, N, 3), /particles/vel (nf, N, 3),
     /particles/diameter (N), /particles/id (N)
-    /bed/time (nb), /bed/pressure_drop (nb) [Pa], /bed/height (nb) [m]
+    /bed/time (nb), /bed/pressure_drop (nb) [Pa], /bed/height (nb) [m], /bed/distributor_load (nb) [Pa]
 
 Missing groups (or datasets) become ``None``; analysis code checks for them.
 Analysis reads files only, never the live simulation.
@@ -69,6 +69,7 @@ class RunData:
     bed_time: np.ndarray | None = None
     pressure_drop: np.ndarray | None = None
     bed_height: np.ndarray | None = None
+    distributor_load: np.ndarray | None = None
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -187,6 +188,7 @@ def load_run(
             run.bed_time = _read(bg, "time")
             run.pressure_drop = _read(bg, "pressure_drop")
             run.bed_height = _read(bg, "height")
+            run.distributor_load = _read(bg, "distributor_load")
     return run
 
 

@@ -116,6 +116,7 @@ class BedSignals:
     std_pressure_drop: float | None = None
     mean_bed_height: float | None = None
     std_bed_height: float | None = None
+    mean_distributor_load: float | None = None  # over the samples that have it [Pa]
     dominant_frequency: float | None = None  # of ΔP [Hz]
     frequency_resolution: float | None = None  # Welch bin width [Hz]
     spectrum_f: np.ndarray | None = None
@@ -130,6 +131,7 @@ class BedSignals:
             "std_pressure_drop": self.std_pressure_drop,
             "mean_bed_height": self.mean_bed_height,
             "std_bed_height": self.std_bed_height,
+            "mean_distributor_load": self.mean_distributor_load,
             "dominant_frequency": self.dominant_frequency,
             "frequency_resolution": self.frequency_resolution,
         }
@@ -143,8 +145,10 @@ def bed_signals(
     source: str = "bed",
     nperseg: int | None = None,
     t_start: float | None = None,
+    distributor_load: np.ndarray | None = None,
 ) -> BedSignals:
-    """Statistics and spectrum of ΔP(t), H(t) from ``t_start`` on (default: whole record)."""
+    """Statistics and spectrum of ΔP(t), H(t) from ``t_start`` on (default: whole record); the mean
+    distributor load [Pa] over the samples that hold it (NaN rows of older runs left out)."""
     time = np.asarray(time, float)
     sel = slice(None) if t_start is None else time >= t_start
     t = time[sel]
@@ -162,6 +166,10 @@ def bed_signals(
     if h is not None and h.size:
         out.mean_bed_height = float(h.mean())
         out.std_bed_height = float(h.std())
+    if distributor_load is not None:
+        load = np.asarray(distributor_load, float)[sel]
+        if np.isfinite(load).any():
+            out.mean_distributor_load = float(np.nanmean(load))
     return out
 
 

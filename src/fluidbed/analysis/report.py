@@ -253,7 +253,7 @@ def analyze_run(
 
     if run.bed_time is not None and run.bed_time.size:
         signals = bed_signals(run.bed_time, run.pressure_drop, run.bed_height, source="/bed",
-                              t_start=t_start)
+                              t_start=t_start, distributor_load=run.distributor_load)
     if signals is not None and signals.time.size:
         summary["bed"] = signals.to_dict()
 

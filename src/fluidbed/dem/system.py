@@ -180,6 +180,19 @@ class DEMSystem:
         i, j, frac = worst_pair_overlap(self.pos, self.radius, self.row_start, self.neighbor)
         return int(i), int(j), float(frac)
 
+    def wall_normal_load(self, wall: int) -> float:
+        """Elastic normal force of wall ``wall`` (index in :data:`WALL_NAMES`) on the particles [N]:
+        k_n * sum of the overlaps delta_i = r_i - x_i (or x_i + r_i - L) of the spheres touching it.
+
+        The dashpot part -eta_n v_n is left out: its time integral over a contact is eta_n times the
+        change of the overlap, so over a long time it averages to zero and the time mean of this is
+        that of the whole normal force (physics.md section 1). At rest it is the whole force.
+        """
+        axis = wall // 2
+        x = self.pos[:, axis]
+        overlap = self.radius - x if wall % 2 == 0 else x + self.radius - self.box[axis]
+        return float(self.contact.stiffness * np.sum(np.maximum(overlap, 0.0)))
+
     def attach(self, name: str, array: np.ndarray) -> np.ndarray:
         """Register a per-particle array (first axis N) that is permuted with the particles at each rebuild."""
         if array.shape[0] != self.n:

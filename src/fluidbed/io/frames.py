@@ -15,7 +15,8 @@ Layout (SI units, each dataset's ``units`` attribute names them)::
     /grid           x_centres (nx), z_centres (nz); attrs dx, dz, depth, lx, lz
     /gas            time (nt), eps (nt, nx, nz), p (nt, nx, nz), u (nt, nx+1, nz), w (nt, nx, nz+1)
     /particles      time (nf), pos (nf, N, 3), vel (nf, N, 3), diameter (N), id (N)   (rows in id order)
-    /bed            time (nb), pressure_drop (nb), height (nb)
+    /bed            time (nb), pressure_drop (nb), height (nb), distributor_load (nb) (NaN where a run
+                    older than this series wrote the row)
 
 All time-indexed datasets are resizable along their first axis, so a resumed run appends to
 them after truncating to the counts stored in its checkpoint.
@@ -31,7 +32,7 @@ import numpy as np
 __all__ = ["FrameFile", "FrameWriteError", "read_frames"]
 
 _UNITS = {"time": "s", "eps": "1", "p": "Pa", "u": "m/s", "w": "m/s", "pos": "m", "vel": "m/s",
-          "diameter": "m", "pressure_drop": "Pa", "height": "m", "id": "1"}
+          "diameter": "m", "pressure_drop": "Pa", "height": "m", "distributor_load": "Pa", "id": "1"}
 
 
 class FrameWriteError(RuntimeError):
@@ -79,7 +80,7 @@ class FrameFile:
                 for name, shape in (("time", ()), ("pos", (n, 3)), ("vel", (n, 3))):
                     self._series(p, name, shape)
             bed = f.create_group("bed")
-            for name in ("time", "pressure_drop", "height"):
+            for name in ("time", "pressure_drop", "height", "distributor_load"):
                 self._series(bed, name, ())
 
     @staticmethod
@@ -109,6 +110,19 @@ class FrameFile:
             except OSError as exc:
                 raise FrameWriteError(f"{self.path}: cannot write a {group} frame ({_why(exc)})") from None
         return first
+
+    def add_series(self, group: str, name: str) -> None:
+        """Add the series ``name`` to ``group`` of a file written without it, NaN for the rows it has."""
+        with self._open("a") as f:
+            if group not in f or name in f[group]:
+                return
+            try:
+                self._series(f[group], name, ())
+                ds = f[group][name]
+                ds.resize(f[group]["time"].shape[0], axis=0)
+                ds[:] = np.nan
+            except OSError as exc:
+                raise FrameWriteError(f"{self.path}: cannot write the frame file ({_why(exc)})") from None
 
     def counts(self) -> dict[str, int]:
         with self._open("r") as f:
