@@ -202,7 +202,7 @@ def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = Non
     fixed = [(k, new, old) for k, new, old in changes if k.startswith(BRANCH_FIXED)]
     if fixed:
         keys = "; ".join(f"{k} = {old!r} in {source}, {new!r} requested" for k, new, old in fixed)
-        raise CaseError(f"a branch keeps the particles and the gas grid of its source ({keys}); "
+        raise CaseError(f"a branch keeps the particles, the domain and the similarity settings of its source ({keys}); "
                         f"start a new run for these")
     scaled = preflight(case)
     state = read_checkpoint(checkpoint)
