@@ -127,18 +127,19 @@ def test_sensitivity_runs_are_reported_beside_the_run(tmp_path):
     run, branch, out = tmp_path / "run", tmp_path / "wall0", tmp_path / "report"
     _synthetic_paper_run(run, case)
     log = (f"2026-12-13 05:00:00 fluidbed 0.1.0: case paper_pseudo2d, K = 16, method fluid, branched from {run} "
-           "at t = 6 s (walls.friction 0.3 -> 0.0) towards t_end = 12.0 s\n"
+           "at t = 6.00001 s (walls.friction 0.3 -> 0.0) towards t_end = 12.0 s\n"
            "2026-12-13 06:00:00 finished at t = 12 s after 3600.0 s wall time\n")
     _synthetic_paper_run(branch, case, t0=6.0, speed=1.3, log=log)
     results = validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[branch],
                              progress=False)
     sens = results["sensitivity"]
     row = sens["branches"][0]
-    assert row["changes"] == "walls.friction 0.3 -> 0.0" and row["t_start"] == 6.0 + SENSITIVITY_SETTLE
+    assert row["changes"] == "walls.friction 0.3 -> 0.0"  # the log's t: 6 digits of the checkpoint's time
+    assert row["t_start"] == pytest.approx(6.0 + SENSITIVITY_SETTLE, abs=1e-4)
     assert row["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.3, rel=0.05)
-    assert row["cost"]["wall_per_simulated_s"] == pytest.approx(600.0)
+    assert row["cost"]["wall_per_simulated_s"] == pytest.approx(600.0, rel=1e-5)
     ref = sens["reference"]
-    assert ref["t_start"] == pytest.approx(6.0 - (12.0 - 8.0)) and ref["t_end"] == 6.0
+    assert ref["t_start"] == pytest.approx(6.0 - (12.0 - 8.0), abs=1e-4) and ref["t_end"] == 6.0
     assert ref["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.0, rel=0.05)
     assert results["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.0, rel=0.05)
     readme = (out / "README.md").read_text()

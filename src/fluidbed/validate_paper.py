@@ -218,7 +218,8 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
 
     Each branch is analysed from ``settle`` [s] after its branch point to its end, and set beside the
     validation run over a window of the same length just before the branch point (when the validation
-    run ends there, as it does when the branches start from its final checkpoint). Returns
+    run ends there (within 1 ms: the log gives 6 digits), as it does when the branches start from its
+    final checkpoint). Returns
     {"settle", "reference" (None or {"t_start", "t_end", "bubbles"}), "branches": [{"run", "changes",
     "t_branch", "t_start", "t_end", "bubbles", "pressure_drop", "cost"}]}; the analyses go to
     ``out_dir/sensitivity/NAME`` (summary and crossings; no figures).
@@ -251,7 +252,7 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
     reference = None
     run_end = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["time"]
     longest = max((r["t_end"] - r["t_start"] for r in rows), default=0.0)
-    if rows and longest > 0 and all(abs(r["t_branch"] - run_end) < 1e-6 for r in rows):
+    if rows and longest > 0 and all(abs(r["t_branch"] - run_end) < 1e-3 for r in rows):
         analysis = analyze_run(run_dir, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
                                u_mf=_real_umf(case), out_dir=out_dir / "sensitivity" / "reference",
                                extra_thresholds=THRESHOLDS[1:], t_start=run_end - longest, figures=False,
