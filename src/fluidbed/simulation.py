@@ -68,7 +68,7 @@ class Simulation:
             bed = create_bed(scaled, use_cache=use_cache, progress=progress)
         self.box = np.array([case.domain.lx, case.domain.ly, case.domain.lz])
         self.dem = dem_system_class(case.device)(self.box, bed.pos, bed.radius, case.particles.density,
-                          contact=contact_parameters(scaled), dt=scaled.dt)
+                                                 contact=contact_parameters(scaled), dt=scaled.dt)
         self.grid = None
         self.coupling = None
         if case.gas.enabled:
