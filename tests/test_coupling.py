@@ -150,6 +150,47 @@ def test_virtual_particle_falls_like_the_real_one(method):
     assert -sim.dem.vel[0, 2] == pytest.approx(u_t_real, rel=0.02)
 
 
+def _frozen_lattice_drop(K, method, u0=0.3):
+    """Gas pressure drop - gas head [Pa] and width-averaged eps rows of a frozen simple-cubic lattice of touching
+    1 mm spheres (scaled by K: N / K^3 spheres of K mm), 32 mm high in a 0.032 x 0.012 x 0.096 m slab, 16 mm cells."""
+    lx, ly, lz, height = 0.032, 0.012, 0.096, 0.032
+    case = case_from_dict({
+        "name": "lattice",
+        "domain": {"lx": lx, "ly": ly, "lz": lz},
+        "particles": {"diameter": 1.0e-3, "density": RHO_P, "count": 12_288},
+        "gas": {"u0": u0, "nx": 2, "nz": 6, "density": RHO_F, "viscosity": MU},
+        "similarity": {"K": K, "method": method, "count_mode": "nominal"},
+    })
+    scaled = scale(case)
+    a = scaled.diameter
+    axes = [a * (0.5 + np.arange(round(length / a))) for length in (lx, ly, height)]
+    pos = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    assert len(pos) == scaled.count
+    sim = Simulation(scaled, bed=PackedBed(pos, np.full(len(pos), a / 2)))
+    for _ in range(30):  # steady to round-off after ~10 gas steps (the drag is implicit)
+        sim.coupling.advance(move_particles=False)
+    return sim.pressure_drop() - scaled.gas_density * 9.81 * lz, sim.gas.eps.mean(axis=0)
+
+
+def test_a_frozen_bed_has_the_same_pressure_drop_at_every_K_but_for_the_gas_inertia_of_the_fluid_law():
+    """Similarity law on a whole bed: the same lattice at K = 1, 2, 4 has the same void fraction on the grid and,
+    with the real gas kept (drag method), the same pressure drop. The fluid law (rho_f x K) also multiplies
+    the gas's own inertia: the gas slows from U/eps to U leaving the bed and gains ~ rho_f U^2 (1/eps - 1)
+    of pressure, K times more than the real gas -- the one part of the bed's pressure drop the law does not keep.
+    """
+    eps_bed = 1.0 - math.pi / 6.0
+    ref, eps_ref = _frozen_lattice_drop(1.0, "fluid")
+    for K in (2.0, 4.0):
+        drag, eps_drag = _frozen_lattice_drop(K, "drag")
+        fluid, eps_fluid = _frozen_lattice_drop(K, "fluid")
+        np.testing.assert_allclose(eps_drag, eps_ref, atol=1e-12)
+        np.testing.assert_allclose(eps_fluid, eps_ref, atol=1e-12)
+        assert drag == pytest.approx(ref, rel=0.005)
+        inertia = (K - 1.0) * RHO_F * 0.3**2 * (1.0 / eps_bed - 1.0)
+        assert 0.5 * inertia < drag - fluid < 2.0 * inertia
+        assert fluid == pytest.approx(ref, rel=0.015)
+
+
 # --- moving a gas state onto another grid (branches with a new gas grid) -------------------------------
 
 

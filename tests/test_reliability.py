@@ -590,6 +590,10 @@ def test_the_output_folder_describes_itself(straight):
     assert np.allclose(f["particles"]["diameter"], 4e-3)
     assert f["gas"]["eps"].shape == (6, 4, 16) and f["gas"]["u"].shape == (6, 5, 16)
     assert np.all((f["gas"]["eps"] > 0.3 - 1e-12) & (f["gas"]["eps"] <= 1.0))
+    summary = json.loads((straight / "summary.json").read_text())
+    parts = summary["wall_time_by_part_s"]
+    assert set(parts) == {"dem", "gas", "coupling"} and all(v > 0 for v in parts.values())
+    assert sum(parts.values()) <= summary["wall_time_s"]
     case = case_from_dict(json.loads(f["attrs"]["case_json"]))  # the resolved case, valid as it is
     assert case.particles.count == 300 and case.gas.u0 == 2.0
     scaled = json.loads(f["attrs"]["scaled_json"])

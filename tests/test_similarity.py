@@ -14,6 +14,7 @@ from fluidbed.similarity import (
     CELL_MIN_DIAMETERS,
     DEPTH_MIN_DIAMETERS,
     DT_MAX_FRACTION,
+    GAS_INERTIA_MAX_FRACTION,
     OVERLAP_MAX_FRACTION,
     format_report,
     limit_warnings,
@@ -303,22 +304,33 @@ def test_overlap_estimate_in_nominal_mode_uses_the_bed_weight(paper_nominal):
 
 
 def test_warnings_fire_exactly_at_their_thresholds():
-    at = (CELL_MIN_DIAMETERS, DEPTH_MIN_DIAMETERS, OVERLAP_MAX_FRACTION, DT_MAX_FRACTION)
+    at = (CELL_MIN_DIAMETERS, DEPTH_MIN_DIAMETERS, OVERLAP_MAX_FRACTION, DT_MAX_FRACTION, GAS_INERTIA_MAX_FRACTION)
     assert limit_warnings(*at) == []
     beyond = (
         math.nextafter(CELL_MIN_DIAMETERS, 0.0),
         math.nextafter(DEPTH_MIN_DIAMETERS, 0.0),
         math.nextafter(OVERLAP_MAX_FRACTION, 1.0),
         math.nextafter(DT_MAX_FRACTION, 1.0),
+        math.nextafter(GAS_INERTIA_MAX_FRACTION, 1.0),
     )
-    names = ("cell size / d", "bed depth / d", "overlap / d", "time step / contact duration")
+    names = ("cell size / d", "bed depth / d", "overlap / d", "time step / contact duration",
+             "gas dynamic pressure / bed weight per area")
     for i, name in enumerate(names):
         args = list(at)
         args[i] = beyond[i]
         w = limit_warnings(*args)
         assert len(w) == 1 and w[0].startswith(name)
-    assert len(limit_warnings(*beyond)) == 4
+    assert len(limit_warnings(*beyond)) == 5
     assert limit_warnings(*beyond[:3], None)[-1].startswith("overlap")
+    assert limit_warnings(*beyond[:4], None)[-1].startswith("time step")
+
+
+@pytest.mark.parametrize("method, factor", [("fluid", 16.0), ("drag", 1.0)])
+def test_gas_dynamic_pressure_grows_by_k_under_the_fluid_law_only(paper, method, factor):
+    """rho_f U0^2 / sigma: 1.205 x 0.322^2 / (0.6 x 2610 x 9.81 x 1 m) = 8.2e-6 for the real paper bed."""
+    q = report(scale(paper, 16, method=method))["quantities"]["gas_inertia"]
+    assert q["real"] == pytest.approx(1.205 * 0.322**2 / (0.6 * 2610 * 9.81 * 1.0), rel=1e-9)
+    assert q["virtual"] == pytest.approx(factor * q["real"], rel=1e-5)  # counts are rounded: sigma to ~1e-7
 
 
 def test_report_warnings_at_exact_thresholds():

@@ -15,6 +15,7 @@ from fluidbed.validate import (
     _fluidized,
     block_standard_error,
     default_window,
+    distributor_pressure_extrapolations,
     fit_packed_branch,
     fit_power_law,
     fit_step_cost,
@@ -81,6 +82,36 @@ def test_block_standard_error_sees_slow_oscillation():
     assert short["n_blocks"] == 0 and math.isnan(short["stderr"])
 
 
+def test_block_standard_error_of_a_long_oscillating_mean_is_its_noise_not_the_oscillation():
+    """A slug-like oscillation (3.3 Hz, amplitude 1) plus white noise over 60 s: the error of the mean is that of
+    the noise, sigma / sqrt(samples); the oscillation adds at most A / (pi f T) ~ 0.0016. Blocks shorter than the
+    period would put it at ~0.02 (their means swing with the oscillation); 1-3 s blocks still carry an
+    oscillation residue of ~A / (pi f L) each, so the estimate stays conservative, but within 2.5 x."""
+    rng = np.random.default_rng(3)
+    t = np.arange(1, 60001) * 1e-3
+    y = np.sin(2 * np.pi * 3.3 * t) + rng.normal(0.0, 1.0, t.size)
+    out = block_standard_error(t, y, 0.0, 60.0)
+    expected = 1.0 / math.sqrt(t.size)
+    assert expected < out["stderr"] < 2.5 * expected
+    assert out["block_length"] >= 1.28 and out["n_blocks"] >= 10
+    assert out["by_length"][0.16] > 2.5 * out["stderr"]
+
+
+def test_distributor_pressure_extrapolations():
+    """p at the cell centres z = (k + 1/2) dz; the distributor is z = 0. Uniform gradient: both exact;
+    a gradient steepening towards the distributor (p = P - g z + c z^2): the quadratic exact, the
+    linear short by 0.75 c dz^2."""
+    z = (np.arange(6) + 0.5) * 0.008
+    P, g, c, head, weight = 400.0, 5000.0, 2.0e5, 2.0, 350.0
+    uniform = np.broadcast_to(P - g * z, (3, 4, 6))
+    out = distributor_pressure_extrapolations(uniform, head, weight)
+    assert out["linear"] == pytest.approx((P - head) / weight) and out["quadratic"] == pytest.approx((P - head) / weight)
+    steep = np.broadcast_to(P - g * z + c * z * z, (3, 4, 6))
+    out = distributor_pressure_extrapolations(steep, head, weight)
+    assert out["quadratic"] == pytest.approx((P - head) / weight, rel=1e-12)
+    assert out["linear"] == pytest.approx((P - 0.75 * c * 0.008**2 - head) / weight, rel=1e-12)
+
+
 def test_power_law_fit():
     K = np.array([1.0, 2.0, 4.0])
     p, c = fit_power_law(K, 300.0 * K**-4.5)
@@ -119,6 +150,11 @@ def test_ratio_checks_pass_and_fail():
     assert out[(2.0, "fluid")]["dp_pass"] and out[(2.0, "fluid")]["umf_pass"]
     assert not out[(4.0, "drag")]["dp_pass"] and not out[(4.0, "drag")]["umf_pass"]
     assert out[(2.0, "fluid")]["dp_ratio_stderr"] == pytest.approx(1.02 * math.hypot(1 / 102, 1 / 100))
+    # 2 % off with an SE of 1.4 %: a pass, but not at 2 SE (0.02 + 0.029 > 0.03)
+    assert not out[(2.0, "fluid")]["dp_decided"]
+    far = ratio_checks({(1.0, "both"): res[(1.0, "both")], (4.0, "fluid"): {"dp": 90.0, "dp_stderr": 0.2, "umf": 0.5}})
+    assert not far[0]["dp_pass"] and far[0]["dp_decided"]  # 10 % off, SE 0.9 %: a fail at 2 SE
+    assert "umf_run_box_ratio" not in out[(2.0, "fluid")]
     with pytest.raises(ValueError):
         ratio_checks({(2.0, "fluid"): res[(2.0, "fluid")]})
 
@@ -133,14 +169,22 @@ def test_validation_case_scales_to_exact_counts():
     assert default_window(4) == pytest.approx(6.0)
 
 
-def _fake_run(K, label, dp, umf, wall):
+def _fake_run(K, label, dp, umf, wall, umf_box=None):
     t = list(np.arange(1, 301) * 0.01)
-    return {
+    box = {} if umf_box is None else {"umf_box": {
+        "count": int(34048 / K**3), "depth_over_d": 40 / K, "static_height_over_d": 24 / K,
+        "static_solids_fraction": 0.57, "weight_Pa": 355.0, "umf_wen_yu": 0.553,
+        "packed": {"speeds": [0.11, 0.22, 0.33], "drops": [29.0, 66.0, 110.0], "a": 226.0, "b": 316.0,
+                   "umf": umf_box}}}
+    return box | {
         "K": K, "method": "fluid" if label == "both" else label, "label": label, "count": int(10240 / K**3),
-        "diameter": 1e-3 * K, "dt": 4.6e-6 * K**1.5, "cell_over_d": 8 / K, "depth_over_d": 12 / K,
+        "diameter": 1e-3 * K, "dt": 4.6e-6 * K**1.5, "gas_density": 1.205 * K, "cell_over_d": 8 / K, "depth_over_d": 12 / K,
         "static_height_over_d": 24 / K, "weight_Pa": 356.0, "umf_wen_yu": 0.553,
         "packed": {"speeds": [0.11, 0.22, 0.33], "drops": [27.0, 62.0, 104.0], "a": 215.0, "b": 300.0, "umf": umf},
         "fluidized": {"u0": 1.575, "startup": 0.15, "window": 2.85, "t_end": 3.0, "dp": dp, "dp_stderr": 5.0,
+                      "stderr_by_block_length": {"0.1": 4.0, "0.2": 5.0}, "block_length": 0.2,
+                      "distributor_load_over_weight": 0.05, "inverse_eps_bottom": 1.6,
+                      "gas_inertia_over_weight": 0.004 * K,
                       "dp_over_weight": dp / 356.0, "expansion": 2.0, "substeps_mean": 20.0,
                       "wall_per_simulated_s": wall, "particle_steps_per_s": 5e6, "seconds_per_step": wall * 4.6e-6,
                       "loadavg_before": [1.0, 1.0, 1.0], "loadavg_after": [2.0, 2.0, 2.0],
@@ -161,14 +205,45 @@ def test_report_writes_every_file(tmp_path):
                    machine={"cpu": "cpu", "cores": 2, "numba_threads": 1, "python": "3", "numba": "0",
                             "numpy": "2", "fluidbed": "0.1"})
     (tmp_path / "discussion.md").write_text("hand-written words")
+    stats = {"dp": 340.0, "dp_stderr": 3.4, "dp_over_weight": 340.0 / 356.0, "distributor_load_over_weight": 0.03,
+             "gas_inertia_over_weight": 0.005, "dp_frames_over_weight": {"linear": 0.955, "quadratic": 0.954}}
+    results["sensitivity"] = [{"run": f"runs/K{K:g}_x-nz50", "source": f"K{K:g}_x", "K": K, "label": "x",
+                               "changes": "gas.nz 25 -> 50", "t_branch": 50.0, "t_start": 50.25, "t_end": 60.0,
+                               "stats": dict(stats, dp=dp), "source_same_interval": None}
+                              for K, dp in ((1.0, 340.0), (2.0, 343.4))]
     write_report(results, tmp_path, benchmark_path=tmp_path / "bench.md")
     for name in ("README.md", "results.json", "similarity.png", "timing.md", "bench.md"):
         assert (tmp_path / name).stat().st_size > 0
     readme = (tmp_path / "README.md").read_text()
+    assert "| `K2_x-nz50` | K2_x | gas.nz 25 -> 50 | 50.25–60.00 |" in readme and "| 1.0100 | — |" in readme
     assert "hand-written words" in readme and "**fail**" in readme and "| pass |" in readme
+    assert "| K1_both | 2.85 | 0.0112 | **0.0140** |" in readme  # SE / weight by block length, the one used bold
+    # the weight's balance: dP 330/356 + load 0.05 + gas inertia 0.004 K
+    assert f"| 1 | both | 1.205 | 0.9270 | 0.0500 | 1.600 | 0.0040 | {330 / 356 + 0.054:.4f} |" in readme
     checks = {c["K"]: c for c in results["checks"]}
     assert checks[2.0]["dp_pass"] and not checks[4.0]["dp_pass"] and not checks[4.0]["umf_pass"]
     assert results["timing"]["fluid"]["exponent"] == pytest.approx(-fit_power_law([1, 2, 4], [400, 18, 4])[0])
+
+
+def test_the_umf_criterion_uses_the_deeper_box_and_reports_the_slab_beside_it(tmp_path):
+    """With a U_mf box, the verdict on U_mf comes from it; the fluidized runs' slab is reported, without a verdict."""
+    from fluidbed.validate import UMF_BED, _summarise, write_report
+
+    runs = {(1.0, "both"): _fake_run(1.0, "both", 330.0, 0.79, 400.0, umf_box=0.76),
+            (4.0, "fluid"): _fake_run(4.0, "fluid", 331.0, 0.92, 4.0, umf_box=0.83)}
+    results = _summarise(runs, ("fluid",), 0.553, dict(REAL_BED), 0.15, dict(REAL_BED, **UMF_BED))
+    (check,) = results["checks"]
+    assert check["umf_ratio"] == pytest.approx(0.83 / 0.76) and check["umf_pass"]  # +9.2 %: the box passes
+    assert check["umf_run_box_ratio"] == pytest.approx(0.92 / 0.79)  # +16.5 %: the slab alone would fail
+    assert results["all_pass"]
+    results.update(settings=dict(results["settings"], fluidized_u0=1.575, numba_threads=1), date="today",
+                   total_wall_s=60.0, uptime_start="up", uptime_end="up", command="fluidbed validate similarity",
+                   machine={"cpu": "cpu", "cores": 2, "numba_threads": 1, "python": "3", "numba": "0",
+                            "numpy": "2", "fluidbed": "0.1"})
+    write_report(results, tmp_path)
+    readme = (tmp_path / "README.md").read_text()
+    assert "### U_mf in the deeper box" in readme and "| 4 | fluid | 532 | 10 |" in readme
+    assert "10 diameters deep at the largest K" in readme
 
 
 # --- the fluidized runs' run folders (a tiny bed: 640 spheres of 1 mm at K = 1) ----------------------
@@ -188,12 +263,13 @@ def one_thread_and_a_bed_cache(tmp_path, monkeypatch):
 def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thread_and_a_bed_cache):
     log = []
     kw = {"K": 1.0, "method": "fluid", "u_f": 1.2, "startup": 0.004, "bed_spec": TINY_BED, "log": log.append}
-    short = _fluidized(window=0.03, run_dir=tmp_path / "a", **kw)
+    run_a = tmp_path / "out" / "runs" / "K1_both"
+    short = _fluidized(window=0.03, run_dir=run_a, **kw)
     assert short["t_end"] >= 0.034 and short["run_legs"] == 1
-    longer = _fluidized(window=0.11, run_dir=tmp_path / "a", **kw)  # continues run a from its checkpoint
+    longer = _fluidized(window=0.11, run_dir=run_a, **kw)  # continues run a from its checkpoint
     straight = _fluidized(window=0.11, run_dir=tmp_path / "b", **kw)
-    assert "resumed at t = 0.034" in (tmp_path / "a" / "log.txt").read_text()
-    assert math.isfinite(straight["dp_stderr"]) and straight["n_blocks"] >= 5
+    assert "resumed at t = 0.034" in (run_a / "log.txt").read_text()
+    assert math.isfinite(straight["dp_stderr"]) and straight["n_blocks"] >= 10
     assert longer["run_legs"] == 2 and straight["run_legs"] == 1
     for key in ("t_end", "dp", "dp_stderr", "bed_height_mean", "dem_steps", "gas_steps"):
         assert longer[key] == straight[key], key
@@ -202,6 +278,21 @@ def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thre
     t, dp = np.array(straight["series"]["t"]), np.array(straight["series"]["dp"])
     assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(straight["t_end"], abs=2e-3)
     assert min(dp) <= straight["dp"] <= max(dp)
+
+    # a sensitivity branch of run a (here without changes) is reported beside run a over the same interval
+    from fluidbed.case import CaseError, case_from_dict
+    from fluidbed.runner import branch_run, run_folder_case
+    from fluidbed.validate import _bed_info, _branch
+
+    branch = tmp_path / "branch"
+    branch_run(run_a, case_from_dict(run_folder_case(run_a)), branch, t_end=0.164, progress=False, figures=False)
+    source = _fluidized(window=0.16, run_dir=run_a, **kw)  # run a now covers the branch's interval too
+    runs = {(1.0, "both"): dict(_bed_info(1.0, "fluid", TINY_BED, log.append)[1], fluidized=source)}
+    row = _branch(branch, runs, tmp_path / "out", log.append, settle=0.01)
+    assert row["source"] == "K1_both" and row["t_branch"] == pytest.approx(0.114, abs=1e-3)
+    assert row["stats"]["dp"] == row["source_same_interval"]["dp"]  # the same run, bit for bit
+    with pytest.raises(CaseError, match="not a branch"):
+        _branch(tmp_path / "b", runs, tmp_path / "out", log.append)
 
 
 def test_a_stopped_fluidized_run_raises_and_the_command_exits_128_plus_the_signal(tmp_path, monkeypatch, capsys,

@@ -193,7 +193,7 @@ def cmd_validate_similarity(args) -> int:
     try:
         results = validate_similarity(args.output, progress=not args.quiet, threads=args.threads,
                                       t_fluidized=_windows(args.window), benchmark_path=args.benchmark,
-                                      command=command)
+                                      sensitivity=args.sensitivity, command=command)
     except ValidationStopped as exc:
         print(f"fluidbed: {exc}; run the same command again to continue", file=sys.stderr)
         return EXIT_SIGNAL_BASE + int(getattr(signal, exc.signal_name, signal.SIGINT))
@@ -297,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--window", action="append", default=[], metavar="K=SECONDS",
                    help="averaging window of the fluidized run at K [s] (default 1.5 K, at most 6); repeatable; "
                         "a longer window continues the stored run")
+    v.add_argument("--sensitivity", action="append", default=[], metavar="BRANCH",
+                   help="a branch of one of the fluidized runs (fluidbed run --from OUTPUT/runs/K1_both -o BRANCH "
+                        "--set ...), reported beside it; repeatable")
     v.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     v.set_defaults(func=cmd_validate_similarity)
     v = vsub.add_parser("paper", help="the paper's pseudo-2-D bed: run (resumably), bubble statistics against "

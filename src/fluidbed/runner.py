@@ -315,6 +315,17 @@ def ensure_run(case: Case, run_dir: str | Path, t_end: float | None = None, prog
             "stopped_by": summary.get("stopped_by")}
 
 
+_BRANCH_LINE = re.compile(r"branched from (.+?) at t = (\S+) s \((.*)\) towards t_end")
+
+
+def branch_origin(run_dir: str | Path) -> tuple[Path, float, str] | None:
+    """(source run folder, branch time [s], the changes as logged) of a branch made by ``fluidbed run --from``,
+    read from its log.txt; None for a folder that is not a branch."""
+    log = Path(run_dir) / "log.txt"
+    m = _BRANCH_LINE.search(log.read_text(encoding="utf-8")) if log.exists() else None
+    return None if m is None else (Path(m[1]), float(m[2]), m[3])
+
+
 _STAMP = r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d "
 _NEW_LEG = re.compile(_STAMP + r"fluidbed \S+: case (?!.*branched from)")
 _RESUMED = re.compile(_STAMP + r"(?:resumed|fluidbed \S+: case .*branched from .*) at t = (\S+) s ")
@@ -455,4 +466,8 @@ def _summary(sim: Simulation, wall: float, steps: int, finished: bool) -> dict:
         out["bed_height_m"] = sim.bed_height()
         balance = sim.coupling.momentum_balance()
         out["momentum_balance_Ns"] = {k: v.tolist() for k, v in balance.items()}
+        # where this leg's wall time went, by the host's clock (on a GPU, queued kernels count where the
+        # host waits for them); the gas steps per simulated second hardly change with K, so at large K
+        # their cost, not the DEM's, sets the floor of the cost
+        out["wall_time_by_part_s"] = dict(sim.coupling.timing)
     return out

@@ -77,6 +77,15 @@ DEPTH_MIN_DIAMETERS = 10.0
 OVERLAP_MAX_FRACTION = 0.10
 """Warn when the estimated overlap at the bottom of the static bed exceeds this fraction of d."""
 
+GAS_INERTIA_MAX_FRACTION = 0.01
+"""Warn when the gas's dynamic pressure rho_f U0^2 exceeds this fraction of the bed's weight per area.
+
+The fluid law keeps the particle Reynolds number but multiplies rho_f U0^2 by K against the same
+weight: the pressure the gas regains slowing from U0/eps to U0 as it leaves the bed, ~ rho_f U0^2
+(1/eps - 1), is the one part of a bed's pressure drop the law does not keep
+(tests/test_coupling.py, the frozen lattice at K = 1, 2, 4).
+"""
+
 DT_MAX_FRACTION = 0.1
 """Warn when a time step set in the case exceeds this fraction of the contact duration."""
 
@@ -212,10 +221,12 @@ def scale(case: Case, K: float | None = None, method: str | None = None, count_m
     )
 
 
-def limit_warnings(cell_over_d: float, depth_over_d: float, overlap_over_d: float, dt_over_tc: float | None = None) -> list[str]:
+def limit_warnings(cell_over_d: float, depth_over_d: float, overlap_over_d: float, dt_over_tc: float | None = None,
+                   gas_inertia: float | None = None) -> list[str]:
     """Warnings for the limits of a (virtual) bed; each names its number. Thresholds are strict:
 
-    cell < 3 d, depth < 10 d, overlap > 10 % of d, dt > t_c / 10 (dt_over_tc None: not checked).
+    cell < 3 d, depth < 10 d, overlap > 10 % of d, dt > t_c / 10 (dt_over_tc None: not checked),
+    rho_f U0^2 > 1 % of the bed weight per area (gas_inertia None: not checked).
     """
     out = []
     if cell_over_d < CELL_MIN_DIAMETERS:
@@ -226,6 +237,9 @@ def limit_warnings(cell_over_d: float, depth_over_d: float, overlap_over_d: floa
         out.append(f"overlap / d = {overlap_over_d:.3g} > {OVERLAP_MAX_FRACTION:g} at the bottom of the static bed: the spring is too soft")
     if dt_over_tc is not None and dt_over_tc > DT_MAX_FRACTION:
         out.append(f"time step / contact duration = {dt_over_tc:.3g} > {DT_MAX_FRACTION:g}: contacts are under-resolved")
+    if gas_inertia is not None and gas_inertia > GAS_INERTIA_MAX_FRACTION:
+        out.append(f"gas dynamic pressure / bed weight per area = {gas_inertia:.3g} > {GAS_INERTIA_MAX_FRACTION:g}: "
+                   "the gas's own inertia shifts the pressure drop by about this fraction")
     return out
 
 
@@ -282,6 +296,7 @@ def _column(scaled: ScaledCase, dt: float, dem_throughput: float) -> dict[str, f
         "cell_z_over_d": case.domain.lz / case.gas.nz / d,
         "depth_over_d": case.domain.ly / d,
         "overlap_over_d": float(static_overlap(stress, d, case.contact.stiffness)) / d,
+        "gas_inertia": scaled.gas_density * case.gas.u0**2 / stress,
     }
 
 
@@ -310,6 +325,7 @@ _ROWS = (
     ("cell_z_over_d", "cell height / d", "-"),
     ("depth_over_d", "bed depth / d", "-"),
     ("overlap_over_d", "overlap / d at the bed bottom", "-"),
+    ("gas_inertia", "rho_f U0^2 / bed weight per area", "-"),
 )
 
 
@@ -350,6 +366,7 @@ def report(scaled: ScaledCase, dem_throughput: float = DEM_THROUGHPUT) -> dict:
         "dt": f"t_c/{case.time.steps_per_contact:g}" if case.time.dt is None else "virtual: case.time.dt",
         "cost_per_second": f"N x steps / {dem_throughput:.3g} particle-steps/s",
         "overlap_over_d": "estimate sigma d / k, sigma = solids weight per area",
+        "gas_inertia": "the gas's dynamic pressure against sigma; x K under the fluid law",
     }
     quantities = {}
     for key, label, unit in _ROWS:
@@ -366,6 +383,7 @@ def report(scaled: ScaledCase, dem_throughput: float = DEM_THROUGHPUT) -> dict:
         v["depth_over_d"],
         v["overlap_over_d"],
         None if case.time.dt is None else scaled.dt / scaled.contact_duration,
+        v["gas_inertia"] if case.gas.enabled else None,
     )
     return {
         "case": case.name,

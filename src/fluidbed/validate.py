@@ -7,7 +7,10 @@ at K = 1 the two methods are the same run). For each (K, method):
 
 (a) the packed bed (:func:`fluidbed.bed.create_bed`, cached; one bed per K serves both methods);
 (b) packed-branch pressure drops at U0 = 0.2, 0.4, 0.6 U_mf(Wen-Yu), particles free, fitted by
-    dP = a U + b U^2 and intersected with the bed's buoyant weight per area -> U_mf;
+    dP = a U + b U^2 and intersected with the bed's buoyant weight per area -> U_mf; this is done
+    in the slab of the fluidized runs and in the same bed made deeper (``UMF_BED``: 10 d deep at
+    K = 4, the limit ``fluidbed scale`` warns below), whose U_mf is the one the criterion uses --
+    a slab a few diameters deep packs loosely against its walls, which moves U_mf by itself;
 (c) a fluidized run at one U0 for every K, 2 x max(U_mf(Wen-Yu), the U_mf fitted at K = 1) (this
     slab packs looser than Wen-Yu's deep beds, so 2 U_mf(Wen-Yu) would barely fluidize it):
     time-mean dP (minus the gas head) over a window after a start-up transient, with a
@@ -16,7 +19,7 @@ at K = 1 the two methods are the same run). For each (K, method):
     continued by the same call;
 (d) the wall time per simulated second of that run and its particle count.
 
-Then the ratios to K = 1 (pass: dP within 3 %, U_mf within 10 %), the exponent of wall time per
+Then the ratios to K = 1 (pass: dP within 3 %, U_mf in the deeper box within 10 %), the exponent of wall time per
 simulated second against K (ideal 4.5), and "Table 2 of fluidbed": the paper's bed at
 K = 1, 4, 8, 16, 32 with nominal counts and loads extrapolated from this machine's measured cost.
 
@@ -43,7 +46,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .case import Case, case_from_dict
+from .case import Case, CaseError, case_from_dict
 from .correlations import G, sphere_volume, umf_wen_yu
 from .similarity import scale
 
@@ -57,12 +60,14 @@ __all__ = [
     "time_mean",
     "block_standard_error",
     "fit_power_law",
+    "distributor_pressure_extrapolations",
     "startup_sensitivity",
     "fit_step_cost",
     "paper_table",
     "ratio_checks",
     "default_window",
     "REAL_BED",
+    "UMF_BED",
     "PAPER_COUNT",
     "PAPER_LOADS",
     "DP_TOLERANCE",
@@ -84,6 +89,10 @@ REAL_BED = {
     "settle_time": 0.3,
 }
 """The real bed of the validation (SI units); count = 10 240 gives N_L = N_O / K^3 exactly at K = 2, 4."""
+
+UMF_BED = {"ly": 0.04, "count": 34_048}
+"""Changes to ``REAL_BED`` for the U_mf criterion: the slab 0.04 m deep (40 d at K = 1, 10 d at K = 4)
+with the same static height (34 048 real particles: N_O / K^3 exact at K = 2, 4)."""
 
 PAPER_COUNT = 1_228_800_000
 """Nominal real particle count of the paper's bed (Table 2, K = 1)."""
@@ -117,8 +126,14 @@ STARTUP = 0.15
 SENSITIVITY_STARTUPS = (0.15, 0.3, 0.45, 0.6)
 """Later start-ups tried on the stored series, to see whether the transient is over [s]."""
 
-BLOCK_LENGTHS = (0.02, 0.04, 0.08, 0.16, 0.32)
-"""Block lengths tried for the standard error of a time mean [s]; the largest error with >= 5 blocks is kept."""
+BLOCK_LENGTHS = (0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64, 1.28, 2.56, 5.12)
+"""Block lengths tried for the standard error of a time mean [s] (:func:`block_standard_error`)."""
+
+MIN_BLOCKS = 10
+"""A block length is used for the standard error only if the window holds at least this many blocks."""
+
+LONGEST_BLOCKS = 3
+"""The standard error is the largest over this many of the longest usable block lengths."""
 
 _FORMAT = 1
 
@@ -175,28 +190,37 @@ def time_mean(t: Sequence[float], y: Sequence[float], t_start: float = -math.inf
 
 
 def block_standard_error(t: Sequence[float], y: Sequence[float], t_start: float, t_stop: float,
-                         block_lengths: Sequence[float] = BLOCK_LENGTHS, min_blocks: int = 5) -> dict:
+                         block_lengths: Sequence[float] = BLOCK_LENGTHS, min_blocks: int = MIN_BLOCKS,
+                         longest: int = LONGEST_BLOCKS) -> dict:
     """Standard error of the time mean of y over (t_start, t_stop] from block averages.
 
     For each block length L with at least ``min_blocks`` whole blocks in the window, the window
     is cut into n = floor(window / L) equal blocks and SE_L = std(block means, ddof=1) / sqrt(n).
-    Correlated samples make SE_L grow with L until the blocks are longer than the correlation
-    time; the largest SE_L is returned as the (conservative) error. Returns {"mean", "stderr",
-    "block_length", "n_blocks", "by_length": {L: SE_L}}.
+    (lengths that leave a block without a sample are skipped; ``t`` ascending). SE_L is right once
+    the blocks are longer than the correlation time. Blocks shorter than that
+    mislead either way: positively correlated blocks make SE_L too small, and in an oscillating
+    signal (a slugging bed) blocks shorter than the period make it too large, because the mean of
+    an oscillation over a long window falls like 1/window, not 1/sqrt(window). So the error returned
+    is the largest SE_L over the ``longest`` longest block lengths that keep ``min_blocks`` blocks
+    (the largest of several, as one SE_L from 10-20 blocks is itself uncertain by ~20 %).
+    Returns {"mean", "stderr", "block_length", "n_blocks", "by_length": {L: SE_L}}.
     """
     window = t_stop - t_start
     mean = time_mean(t, y, t_start, t_stop)
+    t = np.asarray(t, dtype=float)
     by_length = {}
     for L in block_lengths:
         n = int(math.floor(window / L + 1e-9))
         if n < min_blocks:
             continue
         edges = t_start + window / n * np.arange(n + 1)
+        if np.any(np.diff(np.searchsorted(t, edges, side="right")) == 0):
+            continue  # blocks shorter than the sampling: some hold no sample
         means = [time_mean(t, y, edges[k], edges[k + 1]) for k in range(n)]
         by_length[float(L)] = (float(np.std(means, ddof=1) / math.sqrt(n)), n)
     if not by_length:
         return {"mean": mean, "stderr": float("nan"), "block_length": None, "n_blocks": 0, "by_length": {}}
-    L = max(by_length, key=lambda k: by_length[k][0])
+    L = max(sorted(by_length)[-longest:], key=lambda k: by_length[k][0])
     return {"mean": mean, "stderr": by_length[L][0], "block_length": L, "n_blocks": by_length[L][1],
             "by_length": {k: v[0] for k, v in by_length.items()}}
 
@@ -209,6 +233,22 @@ def startup_sensitivity(t: Sequence[float], y: Sequence[float], startups: Sequen
     """
     return [dict(block_standard_error(t, y, s, t_stop, block_lengths), startup=float(s)) for s in startups
             if s < t_stop]
+
+
+def distributor_pressure_extrapolations(p: np.ndarray, head: float, weight: float) -> dict:
+    """Time-mean (pressure at the distributor - gas head) / weight from gas frames, two ways [-].
+
+    ``p`` (frames, nx, nz) [Pa] is the cell-centred pressure (outlet 0) at z = (k + 1/2) dz. The
+    distributor (z = 0) lies half a cell below the first node: "linear" extrapolates from two rows,
+    1.5 p_0 - 0.5 p_1 (the package's :meth:`GasSolver.pressure_drop`; exact for a uniform gradient),
+    "quadratic" from three, (15 p_0 - 10 p_1 + 3 p_2) / 8 (exact for a gradient that changes
+    linearly). Their difference measures how much the bottom half-cell's pressure is uncertain
+    where the bed is denser towards the distributor.
+    """
+    rows = np.asarray(p, dtype=float).mean(axis=(0, 1))
+    linear = 1.5 * rows[0] - 0.5 * rows[1]
+    quadratic = (15.0 * rows[0] - 10.0 * rows[1] + 3.0 * rows[2]) / 8.0
+    return {"linear": float((linear - head) / weight), "quadratic": float((quadratic - head) / weight)}
 
 
 def fit_power_law(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
@@ -291,9 +331,11 @@ def ratio_checks(results: dict[tuple[float, str], dict], dp_tol: float = DP_TOLE
                  umf_tol: float = UMF_TOLERANCE) -> list[dict]:
     """Ratios to K = 1 of the fluidized dP and of U_mf, with pass/fail.
 
-    ``results[(K, method)]`` holds "dp", "dp_stderr" and "umf"; K = 1 may be stored under
-    either method (or "both") and is the reference for every method. The ratio's error is
-    propagated from the two standard errors.
+    ``results[(K, method)]`` holds "dp", "dp_stderr" and "umf" (and optionally "umf_run_box", a
+    second U_mf reported beside the first without a verdict); K = 1 may be stored under either
+    method (or "both") and is the reference for every method. The ratio's error is propagated
+    from the two standard errors; "dp_decided" says whether the verdict on dP holds at 2 standard
+    errors (|ratio - 1| + 2 SE <= tol for a pass, |ratio - 1| - 2 SE > tol for a fail).
     """
     ref = next((v for (K, m), v in results.items() if K == 1), None)
     if ref is None:
@@ -308,8 +350,11 @@ def ratio_checks(results: dict[tuple[float, str], dict], dp_tol: float = DP_TOLE
         out.append({
             "K": K, "method": method,
             "dp_ratio": dp_ratio, "dp_ratio_stderr": dp_err, "dp_pass": bool(abs(dp_ratio - 1.0) <= dp_tol),
+            "dp_decided": bool(abs(dp_ratio - 1.0) + 2.0 * dp_err <= dp_tol or abs(dp_ratio - 1.0) - 2.0 * dp_err > dp_tol),
             "umf_ratio": umf_ratio, "umf_pass": bool(abs(umf_ratio - 1.0) <= umf_tol),
         })
+        if "umf_run_box" in r and "umf_run_box" in ref:
+            out[-1]["umf_run_box_ratio"] = r["umf_run_box"] / ref["umf_run_box"]
     return out
 
 
@@ -379,6 +424,12 @@ def _machine() -> dict:
     return {"cpu": model, "cores": os.cpu_count(), "numba_threads": numba.get_num_threads(),
             "python": platform.python_version(), "numba": numba.__version__, "numpy": np.__version__,
             "fluidbed": __version__, "platform": platform.platform()}
+
+
+def _series_interval(window: float) -> float:
+    """Sampling interval of the stored dP and height series of a fluidized run [s]: 2 ms, or window / 2500
+    for windows over 5 s (2 ms resolves the ~0.3 s slugs; 2500 samples keep results.json small)."""
+    return max(0.002, window / 2500.0)
 
 
 def _decimate(t: list[float], y: list[float], dt: float) -> tuple[list[float], list[float]]:
@@ -471,6 +522,46 @@ def fluidized_case(K: float, method: str, u0: float, t_end: float, bed: dict | N
     return case_from_dict(data)
 
 
+def _window_stats(run_dir: Path, info: dict, u0: float, gas_density: float, head: float, t_start: float,
+                  t_stop: float, sample: float) -> dict:
+    """The fluidized numbers of a run folder over (t_start, t_stop] [s] (JSON-ready): mean dP - gas head
+    with its block standard error, the distributor load, the gas inertia estimate, the distributor pressure
+    extrapolated two ways, the bed height, and the series sampled every ``sample`` s. ``info``: the bed's
+    numbers (:func:`_bed_info`); ``u0`` [m/s], ``gas_density`` [kg/m^3] and the gas head [Pa]: the run's."""
+    from .io.frames import read_frames
+
+    weight = info["weight_Pa"]
+    frames = read_frames(run_dir, groups=("bed", "gas"))
+    bed_series, gas_frames = frames["bed"], frames["gas"]
+    t = bed_series["time"].tolist()
+    dp = (bed_series["pressure_drop"] - head).tolist()
+    h = bed_series["height"].tolist()
+    load = bed_series["distributor_load"].tolist()
+    stats = block_standard_error(t, dp, t_start, t_stop)
+    height = time_mean(t, h, t_start, t_stop)
+    load_mean = time_mean(t, load, t_start, t_stop)
+    in_frames = (gas_frames["time"] > t_start) & (gas_frames["time"] <= t_stop + 1e-9)
+    # None when the window holds no gas frame (a window shorter than the frame interval)
+    inverse_eps_bottom = gas_inertia = dp_frames = None
+    if in_frames.any():
+        inverse_eps_bottom = float(np.mean(1.0 / gas_frames["eps"][in_frames][:, :, 0]))
+        gas_inertia = gas_density * u0**2 * (inverse_eps_bottom - 1.0) / weight
+        dp_frames = distributor_pressure_extrapolations(gas_frames["p"][in_frames], head, weight)
+    ts, dps = _decimate(t, dp, sample)
+    _, hs = _decimate(t, h, sample)
+    in_window = [y for x, y in zip(t, dp) if t_start < x <= t_stop]
+    return {
+        "dp": stats["mean"], "dp_stderr": stats["stderr"], "block_length": stats["block_length"],
+        "n_blocks": stats["n_blocks"], "stderr_by_block_length": stats["by_length"],
+        "dp_over_weight": stats["mean"] / weight, "dp_std": float(np.std(in_window)),
+        "distributor_load": load_mean, "distributor_load_over_weight": load_mean / weight,
+        "inverse_eps_bottom": inverse_eps_bottom, "gas_inertia_over_weight": gas_inertia,
+        "dp_frames_over_weight": dp_frames,
+        "bed_height_mean": height, "expansion": height / info["static_height"],
+        "series": {"t": ts, "dp": dps, "height": hs, "interval": sample},
+    }
+
+
 def _fluidized(K: float, method: str, u_f: float, window: float, startup: float, bed_spec: dict,
                run_dir: Path, log: Callable[[str], None]) -> dict:
     """(c), (d) for one (K, method): the fluidized run's mean dP, its error and its wall time (JSON-ready).
@@ -479,11 +570,10 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
     stopped by a signal continues where it stopped (:func:`fluidbed.runner.ensure_run`).
     """
     from .io.checkpoint import read_checkpoint
-    from .io.frames import read_frames
     from .runner import ensure_run, measured_cost
 
     _, info = _bed_info(K, method, bed_spec, log)  # makes (or finds) the cached bed the run starts from
-    head, weight = info["gas_head_Pa"], info["weight_Pa"]
+    weight = info["weight_Pa"]
     t_end = startup + window
     load_before, uptime_before = _loadavg(), _uptime()
     log(f"K = {K:g} ({method}): fluidized run at U0 = {u_f:.4f} m/s to t = {t_end:.3f} s in {run_dir} "
@@ -492,42 +582,65 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
     if not run["finished"]:
         raise ValidationStopped(run_dir, run["time"], run["stopped_by"])
     load_after, uptime_after = _loadavg(), _uptime()
-    bed_series = read_frames(run_dir, groups=("bed",))["bed"]
-    t = bed_series["time"].tolist()
-    dp = (bed_series["pressure_drop"] - head).tolist()
-    h = bed_series["height"].tolist()
-    load = bed_series["distributor_load"].tolist()
     state = read_checkpoint(Path(run_dir) / "checkpoint.npz")
     steps, gas_steps, t_run = int(state["dem_n_steps"]), int(state["n_advances"]), float(state["time"])
     cost = measured_cost((Path(run_dir) / "log.txt").read_text(encoding="utf-8"))
     wall = cost["wall_s"]
     n = info["count"]
-    stats = block_standard_error(t, dp, startup, t_end)
-    height = time_mean(t, h, startup, t_end)
-    load_mean = time_mean(t, load, startup, t_end)
-    ts, dps = _decimate(t, dp, 0.002)
-    _, hs = _decimate(t, h, 0.002)
-    in_window = [y for x, y in zip(t, dp) if startup < x <= t_end]
+    stats = _window_stats(run_dir, info, u_f, info["gas_density"], info["gas_head_Pa"], startup, t_end,
+                          _series_interval(window))
     out = {
-        "u0": u_f, "startup": startup, "window": window, "t_end": t_run, "run_dir": str(run_dir),
-        "dp": stats["mean"], "dp_stderr": stats["stderr"], "block_length": stats["block_length"],
-        "n_blocks": stats["n_blocks"], "stderr_by_block_length": stats["by_length"],
-        "dp_over_weight": stats["mean"] / weight, "dp_std": float(np.std(in_window)),
-        "distributor_load": load_mean, "distributor_load_over_weight": load_mean / weight,
-        "bed_height_mean": height, "expansion": height / info["static_height"],
+        "u0": u_f, "startup": startup, "window": window, "t_end": t_run, "run_dir": str(run_dir), **stats,
         "gas_steps": gas_steps, "dem_steps": steps, "substeps_mean": steps / max(gas_steps, 1),
         "wall_s": wall, "run_legs": len(cost["legs"]), "simulated_s": t_run,
         "wall_per_simulated_s": wall / t_run,
         "particle_steps_per_s": n * steps / wall, "seconds_per_step": wall / steps,
         "loadavg_before": load_before, "loadavg_after": load_after,
         "uptime_before": uptime_before, "uptime_after": uptime_after,
-        "series": {"t": ts, "dp": dps, "height": hs},
     }
-    log(f"K = {K:g} ({method}): dP = {stats['mean']:.2f} +- {stats['stderr']:.2f} Pa = "
-        f"{stats['mean'] / weight:.4f} x weight; {wall:.1f} s wall for {t_run:.3f} s simulated "
+    log(f"K = {K:g} ({method}): dP = {stats['dp']:.2f} +- {stats['dp_stderr']:.2f} Pa = "
+        f"{stats['dp'] / weight:.4f} x weight; {wall:.1f} s wall for {t_run:.3f} s simulated "
         f"({wall / t_run:.1f} s/s, {n * steps / wall:.3g} particle-steps/s, {len(cost['legs'])} leg(s)); "
         f"{uptime_after}")
     return out
+
+
+BRANCH_SETTLE = 0.25
+"""A sensitivity branch is averaged from this long after its branch point [s] (the gas adjusts in ~0.1 s)."""
+
+
+def _branch(branch: Path, runs: dict, outdir: Path, log: Callable[[str], None], settle: float = BRANCH_SETTLE) -> dict:
+    """The fluidized numbers of a sensitivity branch of one of the fluidized runs (``fluidbed run --from``),
+    from ``settle`` [s] after its branch point to its end, beside its source over the same interval when
+    the source covers it (JSON-ready)."""
+    from .runner import branch_origin, run_folder_case
+
+    origin = branch_origin(branch)
+    sources = {(outdir / "runs" / f"K{k[0]:g}_{k[1]}").resolve(): k for k in runs}
+    if origin is None or origin[0].resolve() not in sources:
+        raise CaseError(f"--sensitivity {branch}: not a branch of a fluidized run of this validation (make one "
+                        f"with fluidbed run --from {outdir / 'runs' / 'K1_both'} -o {branch} --set ...)")
+    source, t_branch, changes = origin
+    key = sources[source.resolve()]
+    info = runs[key]
+    case = case_from_dict(run_folder_case(branch))
+    scaled = scale(case)
+    t_stop = float(json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"])
+    t_start = t_branch + settle
+    sample = _series_interval(t_stop - t_start)
+    stats = _window_stats(branch, info, case.gas.u0, scaled.gas_density, scaled.gas_density * G * case.domain.lz,
+                          t_start, t_stop, sample)
+    src = runs[key]["fluidized"]
+    beside = None
+    if src["t_end"] >= t_stop - 1e-9:
+        beside = _window_stats(source, info, src["u0"], info["gas_density"], info["gas_head_Pa"], t_start, t_stop,
+                               sample)
+    log(f"sensitivity {branch} (of K{key[0]:g}_{key[1]}, {changes}): dP = {stats['dp_over_weight']:.4f} x weight")
+    for part in (stats, beside):
+        if part is not None:
+            part.pop("series")
+    return {"run": str(branch), "source": f"K{key[0]:g}_{key[1]}", "K": key[0], "label": key[1], "changes": changes,
+            "t_branch": t_branch, "t_start": t_start, "t_end": t_stop, "stats": stats, "source_same_interval": beside}
 
 
 def _stored(path: Path, settings: dict, reuse: bool):
@@ -548,7 +661,8 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
                         methods: Sequence[str] = ("fluid", "drag"), t_fluidized: float | dict | None = None,
                         progress: bool = True, startup: float = STARTUP, reuse: bool = True,
                         threads: int | None = None, benchmark_path: str | Path | None = None,
-                        bed: dict | None = None, command: str | None = None) -> dict:
+                        bed: dict | None = None, umf_bed: dict | None = UMF_BED,
+                        sensitivity: Sequence[str | Path] = (), command: str | None = None) -> dict:
     """Simulate the small bed at each K and method, compare with K = 1, time it, and write the report.
 
     First the packed beds and packed branches of every (K, method) (U_mf), then the fluidized
@@ -556,6 +670,10 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
     at K = 1 (the similarity law keeps U0). ``t_fluidized``: the averaging window [s] after
     ``startup`` -- a number (every K), a dict {K: window}, or None for :func:`default_window`.
     K = 1 runs once (the two methods are the same law there) and must be among ``Ks``.
+    ``umf_bed``: changes to the bed (after ``bed``) for a second packed branch whose U_mf the
+    criterion uses (None: the U_mf of the fluidized runs' bed is used). ``sensitivity``: branch run
+    folders of the fluidized runs (``fluidbed run --from OUTDIR/runs/K1_both -o BRANCH --set ...``),
+    each reported from BRANCH_SETTLE after its branch point beside its source.
     ``threads``: numba threads for the runs (None: numba's default). Each part of each
     (K, method) is stored in ``outdir/runs/`` and, with ``reuse``, not run again when its
     settings are unchanged. Writes ``outdir/{README.md, results.json, similarity.png,
@@ -576,6 +694,7 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
         numba.set_num_threads(int(threads))
     bed_spec = dict(bed or {})
     real = dict(REAL_BED, **bed_spec)
+    umf_spec = None if umf_bed is None else dict(bed_spec, **umf_bed)
     u_wy = float(umf_wen_yu(real["diameter"], real["density"], real["gas_density"], real["gas_viscosity"]))
 
     def log(msg: str) -> None:
@@ -596,23 +715,30 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
     base = {"format": _FORMAT, "bed": real, "packed_fractions": list(PACKED_FRACTIONS),
             "packed_run": PACKED_RUN, "packed_average": PACKED_AVERAGE}
     runs: dict[tuple[float, str], dict] = {}
-    for K, method, label in pairs:
-        settings = dict(base, K=K, method=method)
-        path = outdir / "runs" / f"K{K:g}_{label}.packed.json"
+
+    def packed(K: float, method: str, label: str, spec: dict, name: str) -> dict:
+        settings = dict(base, bed=dict(REAL_BED, **spec), K=K, method=method)
+        path = outdir / "runs" / f"K{K:g}_{label}.{name}.json"
         result = _stored(path, settings, reuse)
         if result is None:
-            result = _packed(K, method, u_wy, bed_spec, log)
+            result = _packed(K, method, u_wy, spec, log)
             _store(path, settings, result)
         else:
-            log(f"K = {K:g} ({label}): packed branch reused from {path}")
-        runs[(K, label)] = dict(result, label=label)
+            log(f"K = {K:g} ({label}): {name} branch reused from {path}")
+        return result
+
+    for K, method, label in pairs:
+        runs[(K, label)] = dict(packed(K, method, label, bed_spec, "packed"), label=label)
+        if umf_spec is not None:
+            runs[(K, label)]["umf_box"] = packed(K, method, label, umf_spec, "umf_box.packed")
     umf_ref = runs[(1.0, "both")]["packed"]["umf"]
     u_f = FLUIDIZED_FACTOR * max(u_wy, umf_ref if math.isfinite(umf_ref) else 0.0)
     log(f"fluidized runs at U0 = {u_f:.4f} m/s = {FLUIDIZED_FACTOR:g} x max(U_mf Wen-Yu {u_wy:.4f}, "
         f"U_mf fitted at K = 1 {umf_ref:.4f})")
     for K, method, label in pairs:
         settings = dict(base, K=K, method=method, u0=u_f, window=window_of(K), startup=startup,
-                        threads=numba.get_num_threads(), block_lengths=list(BLOCK_LENGTHS))
+                        threads=numba.get_num_threads(), block_lengths=list(BLOCK_LENGTHS),
+                        min_blocks=MIN_BLOCKS, longest_blocks=LONGEST_BLOCKS)
         path = outdir / "runs" / f"K{K:g}_{label}.fluidized.json"
         result = _stored(path, settings, reuse)
         if result is None:
@@ -622,7 +748,8 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
         else:
             log(f"K = {K:g} ({label}): fluidized run reused from {path}")
         runs[(K, label)]["fluidized"] = result
-    results = _summarise(runs, methods, u_wy, real, startup)
+    results = _summarise(runs, methods, u_wy, real, startup, umf_spec and dict(REAL_BED, **umf_spec))
+    results["sensitivity"] = [_branch(Path(b), runs, outdir, log) for b in sensitivity]
     results["settings"]["fluidized_u0"] = u_f
     results["settings"]["numba_threads"] = numba.get_num_threads()
     results["date"] = t_start.isoformat(timespec="seconds")
@@ -664,10 +791,14 @@ def write_report(results: dict, outdir: str | Path, benchmark_path: str | Path |
     (outdir / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")
 
 
-def _summarise(runs: dict, methods: Sequence[str], u_wy: float, real: dict, startup: float) -> dict:
+def _summarise(runs: dict, methods: Sequence[str], u_wy: float, real: dict, startup: float,
+               umf_bed: dict | None = None) -> dict:
     ref_key = (1.0, "both")
-    table = {k: {"dp": r["fluidized"]["dp"], "dp_stderr": r["fluidized"]["dp_stderr"], "umf": r["packed"]["umf"]}
-             for k, r in runs.items()}
+    table = {}
+    for k, r in runs.items():
+        table[k] = {"dp": r["fluidized"]["dp"], "dp_stderr": r["fluidized"]["dp_stderr"], "umf": r["packed"]["umf"]}
+        if "umf_box" in r:
+            table[k].update(umf=r["umf_box"]["packed"]["umf"], umf_run_box=r["packed"]["umf"])
     checks = ratio_checks(table)
     timing = {}
     for m in methods:
@@ -697,9 +828,11 @@ def _summarise(runs: dict, methods: Sequence[str], u_wy: float, real: dict, star
     return {
         "format": _FORMAT,
         "real_bed": dict(real, umf_wen_yu=u_wy),
+        "umf_bed": umf_bed,
         "settings": {"packed_fractions": list(PACKED_FRACTIONS), "packed_run": PACKED_RUN,
                      "packed_average": PACKED_AVERAGE, "fluidized_factor": FLUIDIZED_FACTOR, "startup": startup,
-                     "block_lengths": list(BLOCK_LENGTHS), "dp_tolerance": DP_TOLERANCE,
+                     "block_lengths": list(BLOCK_LENGTHS), "min_blocks": MIN_BLOCKS,
+                     "longest_blocks": LONGEST_BLOCKS, "dp_tolerance": DP_TOLERANCE,
                      "umf_tolerance": UMF_TOLERANCE, "walls": "frictionless (particle-wall mu = 0), e = 0.9",
                      "contact": "k = 800 N/m, e = 0.9, mu_f = 0.3", "gas_side_walls": "no-slip"},
         "runs": [dict(r, key=f"K{k[0]:g}_{k[1]}") for k, r in sorted(runs.items())],
@@ -745,12 +878,91 @@ def _run_table(results: dict) -> list[str]:
 
 
 def _check_table(results: dict) -> list[str]:
-    lines = ["| K | method | dP / dP(K=1) | within 3 %? | U_mf / U_mf(K=1) | within 10 %? |",
-             "|---|---|---|---|---|---|"]
+    box = results.get("umf_bed") is not None
+    lines = ["| K | method | dP / dP(K=1) | within 3 %? | decided at 2 SE? | U_mf / U_mf(K=1)" + (" (deeper box)" if box else "")
+             + " | within 10 %? |" + (" U_mf / U_mf(K=1) in the fluidized runs' slab (no verdict) |" if box else ""),
+             "|---|---|---|---|---|---|---|" + ("---|" if box else "")]
     for c in results["checks"]:
         lines.append(f"| {c['K']:g} | {c['method']} | {c['dp_ratio']:.4f} ± {c['dp_ratio_stderr']:.4f} "
-                     f"| {'pass' if c['dp_pass'] else '**fail**'} | {c['umf_ratio']:.4f} "
-                     f"| {'pass' if c['umf_pass'] else '**fail**'} |")
+                     f"| {'pass' if c['dp_pass'] else '**fail**'} | {'yes' if c.get('dp_decided') else 'no'} "
+                     f"| {c['umf_ratio']:.4f} "
+                     f"| {'pass' if c['umf_pass'] else '**fail**'} |"
+                     + (f" {c['umf_run_box_ratio']:.4f} |" if box else ""))
+    return lines
+
+
+def _balance_table(results: dict) -> list[str]:
+    """Where the weight goes in each fluidized run: gas pressure drop, distributor, gas inertia."""
+    lines = ["| K | method | ρf,L [kg/m³] | dP / weight | distributor load / weight | mean 1/ε in the bottom cells "
+             "| gas inertia ρf,L U0² (⟨1/ε⟩ − 1) / weight | sum / weight "
+             "| dP / weight from the gas frames: linear, quadratic extrapolation to the distributor |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results["runs"]:
+        f = r["fluidized"]
+        if f.get("gas_inertia_over_weight") is None or f.get("distributor_load_over_weight") is None:
+            continue
+        total = f["dp_over_weight"] + f["distributor_load_over_weight"] + f["gas_inertia_over_weight"]
+        ex = f.get("dp_frames_over_weight")
+        lines.append(f"| {r['K']:g} | {r['label']} | {r['gas_density']:.3f} | {f['dp_over_weight']:.4f} "
+                     f"| {f['distributor_load_over_weight']:.4f} | {f['inverse_eps_bottom']:.3f} "
+                     f"| {f['gas_inertia_over_weight']:.4f} | {total:.4f} "
+                     f"| {'—' if ex is None else '{linear:.4f}, {quadratic:.4f}'.format(**ex)} |")
+    return lines
+
+
+def _branch_table(results: dict) -> list[str]:
+    """The sensitivity branches beside their sources; ratios to the K = 1 branch with the same changes."""
+    rows = results.get("sensitivity") or []
+    lines = ["| branch | of | changes | interval [s] | dP / weight | distributor load / weight | gas inertia / weight "
+             "| sum | dP / weight, frames: linear, quadratic | dP / dP(K=1 branch) | source over the same interval: dP, load, sum |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        st, b = r["stats"], r["source_same_interval"]
+        ref = next((x for x in rows if x["K"] == 1.0 and x["changes"] == r["changes"]), None)
+        ratio = "—" if ref is None else f"{st['dp'] / ref['stats']['dp']:.4f}"
+        ex = st.get("dp_frames_over_weight") or {}
+        total = st["dp_over_weight"] + st["distributor_load_over_weight"] + (st["gas_inertia_over_weight"] or 0.0)
+        same = "—"
+        if b is not None:
+            same = (f"{b['dp_over_weight']:.4f}, {b['distributor_load_over_weight']:.4f}, "
+                    f"{b['dp_over_weight'] + b['distributor_load_over_weight'] + (b['gas_inertia_over_weight'] or 0.0):.4f}")
+        lines.append(f"| `{Path(r['run']).name}` | {r['source']} | {r['changes']} | {r['t_start']:.2f}–{r['t_end']:.2f} "
+                     f"| {st['dp_over_weight']:.4f} ± {st['dp_stderr'] / (st['dp'] / st['dp_over_weight']):.4f} "
+                     f"| {st['distributor_load_over_weight']:.4f} | {(st['gas_inertia_over_weight'] or 0.0):.4f} "
+                     f"| {total:.4f} | {ex.get('linear', math.nan):.4f}, {ex.get('quadratic', math.nan):.4f} "
+                     f"| {ratio} | {same} |")
+    return lines
+
+
+def _block_table(results: dict) -> list[str]:
+    """SE of each run's mean dP / weight by block length, the one used in bold."""
+    lengths = sorted({float(L) for r in results["runs"] for L in r["fluidized"]["stderr_by_block_length"]})
+    lines = ["| run | window [s] | " + " | ".join(f"{L:g} s" for L in lengths) + " |",
+             "|---|---|" + "---|" * len(lengths)]
+    for r in results["runs"]:
+        f = r["fluidized"]
+        by = {float(L): v for L, v in f["stderr_by_block_length"].items()}
+        cells = []
+        for L in lengths:
+            if L not in by:
+                cells.append("")
+            else:
+                cell = f"{by[L] / r['weight_Pa']:.4f}"
+                cells.append(f"**{cell}**" if f["block_length"] is not None and L == float(f["block_length"]) else cell)
+        lines.append(f"| K{r['K']:g}_{r['label']} | {f['window']:g} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _umf_box_table(results: dict) -> list[str]:
+    lines = ["| K | method | N | depth/d | static height/d | static solids fraction | weight [Pa] "
+             "| a [Pa s/m] | b [Pa s²/m²] | U_mf fit [m/s] | U_mf / Wen-Yu |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results["runs"]:
+        u = r["umf_box"]
+        p = u["packed"]
+        lines.append(f"| {r['K']:g} | {r['label']} | {u['count']:,} | {u['depth_over_d']:.0f} "
+                     f"| {u['static_height_over_d']:.1f} | {u['static_solids_fraction']:.3f} | {u['weight_Pa']:.2f} "
+                     f"| {p['a']:.1f} | {p['b']:.1f} | {p['umf']:.4f} | {p['umf'] / u['umf_wen_yu']:.3f} |")
     return lines
 
 
@@ -868,8 +1080,7 @@ def _readme(results: dict) -> str:
         "",
         f"Made by: `{results['command']}` ({results['date']}; this call took {results['total_wall_s'] / 60:.1f} min "
         "of wall time on a shared 2-core machine, reusing any cached beds and stored runs). Numbers: `results.json` (per run: `runs/`); figure: `similarity.png`; "
-        "timing: `timing.md` (also `benchmarks/similarity_timing.md`). CLI: `fluidbed validate similarity` "
-        "(to be wired by the lead to `fluidbed.validate.validate_similarity`; until then the python call above).",
+        "timing: `timing.md` (also `benchmarks/similarity_timing.md`).",
         "",
         "The issue: one small bed at K = 1, 2 and 4 gives the same fluidized pressure drop within 3 % and the same "
         "U_mf within 10 %, with both methods (`fluid`: the paper's law, ρf,L = K ρf, μL = K² μ; `drag`: coarse "
@@ -897,8 +1108,19 @@ def _readme(results: dict) -> str:
         f"- (c) fluidized: U0 = {results['settings']['fluidized_u0']:.4f} m/s = "
         f"{results['settings']['fluidized_factor']:g} × max(U_mf Wen–Yu, U_mf fitted at K = 1), the same at every K "
         f"(the law keeps U0); time mean after a "
-        f"{results['settings']['startup']:g} s start-up; standard error from block means (the largest over block "
-        f"lengths {', '.join(f'{b:g}' for b in results['settings']['block_lengths'])} s with ≥ 5 blocks).",
+        f"{results['settings']['startup']:g} s start-up; standard error from block means: the largest over the "
+        f"{results['settings'].get('longest_blocks', 3)} longest of the block lengths "
+        f"{', '.join(f'{b:g}' for b in results['settings']['block_lengths'])} s that leave ≥ "
+        f"{results['settings'].get('min_blocks', 10)} blocks (blocks shorter than the ~0.3 s slug period "
+        "overstate the error of a long mean of an oscillation; see the table of SE by block length below).",
+        *([] if results.get("umf_bed") is None else [
+            f"- (b') U_mf criterion: the same packed branch in the same bed made deeper, "
+            f"{results['umf_bed']['lx']} × {results['umf_bed']['ly']} × {results['umf_bed']['lz']} m with "
+            f"{results['umf_bed']['count']:,} real particles (the same static height), so that the slab is "
+            f"{results['umf_bed']['ly'] / results['umf_bed']['diameter'] / max(r['K'] for r in results['runs']):.0f} "
+            "diameters deep at the largest K (`fluidbed scale` warns below 10). In the fluidized runs' slab "
+            "(3 d deep at K = 4) the bed packs looser against its walls and U_mf rises with K for that reason "
+            "alone (both columns are in the pass/fail table)."]),
         "",
         "## Results",
         "",
@@ -908,9 +1130,38 @@ def _readme(results: dict) -> str:
         "",
         *_check_table(results),
         "",
+        *([] if results.get("umf_bed") is None else [
+            "### U_mf in the deeper box", "", *_umf_box_table(results), ""]),
+        "### Where the weight goes (time means over each window)",
+        "",
+        "With frictionless walls the bed's buoyant weight is carried by the gas pressure drop and by the "
+        "distributor's contact force (its elastic part, `DEMSystem.wall_normal_load`), less the pressure "
+        "the gas regains slowing from U0/ε in the bottom cells to U0 at the outlet, ρf,L U0² (⟨1/ε⟩ − 1) "
+        "(an estimate from the gas frames). The fluid law multiplies that last term by K "
+        "(`fluidbed scale`'s \"ρf U0² / bed weight per area\"; tests/test_coupling.py's frozen lattice); "
+        "the drag method keeps it.",
+        "",
+        *_balance_table(results),
+        "",
+        *([] if not results.get("sensitivity") else [
+            "### Sensitivity branches",
+            "",
+            "Branches of the fluidized runs (`fluidbed run --from OUTDIR/runs/RUN -o BRANCH --set ...`), averaged "
+            f"from {BRANCH_SETTLE:g} s after the branch point to their end; their source beside them over the same "
+            "interval where it covers it (else see the tables above, over the source's whole window).",
+            "",
+            *_branch_table(results),
+            ""]),
+        "### Standard error of the mean dP / weight by block length",
+        "",
+        "The one used in bold; blank: fewer than the minimum number of blocks.",
+        "",
+        *_block_table(results),
+        "",
         "### Does the start-up matter? (the same averages with later start-ups)",
         "",
-        "Recomputed from the stored series (one sample per 2 ms, `runs/*.fluidized.json`), dP / weight and, "
+        "Recomputed from the stored series (one sample per 2 ms, or per window/2500 for longer windows; "
+        "`runs/*.fluidized.json`), dP / weight and, "
         "in brackets, the ratio to K = 1 with the same start-up (± its standard error):",
         "",
         *_sensitivity_table(results),
@@ -983,7 +1234,7 @@ def _figure(results: dict, path: Path) -> None:
     ax.legend(fontsize=7.5, loc="upper left")
 
     ax = axes[0, 1]
-    t_short = min(r["fluidized"]["t_end"] for r in runs)
+    t_short = min(min(r["fluidized"]["t_end"] for r in runs), 3.0)
     for r in runs:
         sr = r["fluidized"]["series"]
         tt, yy = np.asarray(sr["t"]), np.asarray(sr["dp"]) / r["weight_Pa"]

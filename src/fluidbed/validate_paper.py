@@ -23,14 +23,13 @@ import datetime as _dt
 import json
 import math
 import os
-import re
 from pathlib import Path
 from typing import Sequence
 
 from .analysis.report import PAPER_TABLE3, analyze_run
 from .case import Case, CaseError
 from .correlations import G, bubble_diameter_darton, umf_wen_yu
-from .runner import FRAMES, _lock, check_run_case, ensure_run, measured_cost
+from .runner import FRAMES, _lock, branch_origin, check_run_case, ensure_run, measured_cost
 from .similarity import DEM_THROUGHPUT, report, scale
 from .validate import PAPER_COUNT, PAPER_KS, PAPER_LOADS, _frac, _loadavg, _machine, _uptime
 
@@ -78,8 +77,6 @@ _TABLE3 = (
 
 SENSITIVITY_SETTLE = 2.0
 """A sensitivity run (a branch of the validation run) is analysed from this long after its branch point [s]."""
-
-_BRANCH_LINE = re.compile(r"branched from (.+?) at t = (\S+) s \((.*)\) towards t_end")
 
 _FIGURES = {
     "void_fraction_series.png": "Fig. 4-like: void-fraction snapshots, 0.1 s apart (bubbles outlined)",
@@ -227,14 +224,13 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     rows = []
     for branch in map(Path, branches):
-        log = (branch / "log.txt").read_text(encoding="utf-8") if (branch / "log.txt").exists() else ""
-        m = _BRANCH_LINE.search(log)
-        if m is None:
+        origin = branch_origin(branch)
+        if origin is None:
             raise CaseError(f"--sensitivity {branch}: not a branch of a run (make one with "
                             f"fluidbed run --from {run_dir} -o {branch} --set ...)")
-        if Path(m[1]).resolve() != run_dir.resolve():
-            raise CaseError(f"--sensitivity {branch}: a branch of {m[1]}, not of the validation run {run_dir}")
-        t_branch = float(m[2])
+        source, t_branch, changes = origin
+        if source.resolve() != run_dir.resolve():
+            raise CaseError(f"--sensitivity {branch}: a branch of {source}, not of the validation run {run_dir}")
         lock = _lock(branch)
         try:
             analysis = analyze_run(branch, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
@@ -245,10 +241,10 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
             lock.close()
         t_end = json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"]
         bed = analysis.get("bed") or {}
-        rows.append({"run": str(branch), "changes": m[3], "t_branch": t_branch, "t_start": t_branch + settle,
+        rows.append({"run": str(branch), "changes": changes, "t_branch": t_branch, "t_start": t_branch + settle,
                      "t_end": t_end, "bubbles": _bubble_row(analysis),
                      "pressure_drop": bed.get("mean_pressure_drop"),
-                     "cost": measured_cost(log)})
+                     "cost": measured_cost((branch / "log.txt").read_text(encoding="utf-8"))})
     reference = None
     run_end = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["time"]
     longest = max((r["t_end"] - r["t_start"] for r in rows), default=0.0)
