@@ -17,7 +17,10 @@ at K = 1 the two methods are the same run). For each (K, method):
     block-average standard error; each such run is a checkpointed run folder
     (``OUTDIR/runs/K{K}_{method}/``), so a longer window continues it and a stopped one is
     continued by the same call;
-(d) the wall time per simulated second of that run and its particle count.
+(d) the wall time per simulated second of that run and its particle count;
+(e) where the weight goes in each fluidized run (pressure drop, distributor load, the gas's inertia) and,
+    for sensitivity branches of the fluidized runs (``fluidbed run --from``, e.g. a finer gas grid), the
+    same numbers beside their source.
 
 Then the ratios to K = 1 (pass: dP within 3 %, U_mf in the deeper box within 10 %), the exponent of wall time per
 simulated second against K (ideal 4.5), and "Table 2 of fluidbed": the paper's bed at
