@@ -526,10 +526,11 @@ def fluidized_case(K: float, method: str, u0: float, t_end: float, bed: dict | N
 
 
 def _window_stats(run_dir: Path, info: dict, u0: float, gas_density: float, head: float, t_start: float,
-                  t_stop: float, sample: float) -> dict:
+                  t_stop: float, sample: float | None = None) -> dict:
     """The fluidized numbers of a run folder over (t_start, t_stop] [s] (JSON-ready): mean dP - gas head
     with its block standard error, the distributor load, the gas inertia estimate, the distributor pressure
-    extrapolated two ways, the bed height, and the series sampled every ``sample`` s. ``info``: the bed's
+    extrapolated two ways, the bed height, and (when ``sample`` is given) the series sampled every
+    ``sample`` s. ``info``: the bed's
     numbers (:func:`_bed_info`); ``u0`` [m/s], ``gas_density`` [kg/m^3] and the gas head [Pa]: the run's."""
     from .io.frames import read_frames
 
@@ -550,10 +551,8 @@ def _window_stats(run_dir: Path, info: dict, u0: float, gas_density: float, head
         inverse_eps_bottom = float(np.mean(1.0 / gas_frames["eps"][in_frames][:, :, 0]))
         gas_inertia = gas_density * u0**2 * (inverse_eps_bottom - 1.0) / weight
         dp_frames = distributor_pressure_extrapolations(gas_frames["p"][in_frames], head, weight)
-    ts, dps = _decimate(t, dp, sample)
-    _, hs = _decimate(t, h, sample)
     in_window = [y for x, y in zip(t, dp) if t_start < x <= t_stop]
-    return {
+    out = {
         "dp": stats["mean"], "dp_stderr": stats["stderr"], "block_length": stats["block_length"],
         "n_blocks": stats["n_blocks"], "stderr_by_block_length": stats["by_length"],
         "dp_over_weight": stats["mean"] / weight, "dp_std": float(np.std(in_window)),
@@ -561,8 +560,12 @@ def _window_stats(run_dir: Path, info: dict, u0: float, gas_density: float, head
         "inverse_eps_bottom": inverse_eps_bottom, "gas_inertia_over_weight": gas_inertia,
         "dp_frames_over_weight": dp_frames,
         "bed_height_mean": height, "expansion": height / info["static_height"],
-        "series": {"t": ts, "dp": dps, "height": hs, "interval": sample},
     }
+    if sample is not None:
+        ts, dps = _decimate(t, dp, sample)
+        _, hs = _decimate(t, h, sample)
+        out["series"] = {"t": ts, "dp": dps, "height": hs, "interval": sample}
+    return out
 
 
 def _fluidized(K: float, method: str, u_f: float, window: float, startup: float, bed_spec: dict,
@@ -630,18 +633,13 @@ def _branch(branch: Path, runs: dict, outdir: Path, log: Callable[[str], None], 
     scaled = scale(case)
     t_stop = float(json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"])
     t_start = t_branch + settle
-    sample = _series_interval(t_stop - t_start)
     stats = _window_stats(branch, info, case.gas.u0, scaled.gas_density, scaled.gas_density * G * case.domain.lz,
-                          t_start, t_stop, sample)
+                          t_start, t_stop)
     src = runs[key]["fluidized"]
     beside = None
     if src["t_end"] >= t_stop - 1e-9:
-        beside = _window_stats(source, info, src["u0"], info["gas_density"], info["gas_head_Pa"], t_start, t_stop,
-                               sample)
+        beside = _window_stats(source, info, src["u0"], info["gas_density"], info["gas_head_Pa"], t_start, t_stop)
     log(f"sensitivity {branch} (of K{key[0]:g}_{key[1]}, {changes}): dP = {stats['dp_over_weight']:.4f} x weight")
-    for part in (stats, beside):
-        if part is not None:
-            part.pop("series")
     return {"run": str(branch), "source": f"K{key[0]:g}_{key[1]}", "K": key[0], "label": key[1], "changes": changes,
             "t_branch": t_branch, "t_start": t_start, "t_end": t_stop, "stats": stats, "source_same_interval": beside}
 
