@@ -172,7 +172,7 @@ def test_validation_case_scales_to_exact_counts():
 def _fake_run(K, label, dp, umf, wall, umf_box=None):
     t = list(np.arange(1, 301) * 0.01)
     box = {} if umf_box is None else {"umf_box": {
-        "count": int(34048 / K**3), "depth_over_d": 40 / K, "static_height_over_d": 24 / K,
+        "count": int(108928 / K**3), "diameter": 1e-3 * K, "depth_over_d": 64 / K, "static_height_over_d": 24 / K,
         "static_solids_fraction": 0.57, "weight_Pa": 355.0, "umf_wen_yu": 0.553,
         "packed": {"speeds": [0.11, 0.22, 0.33], "drops": [29.0, 66.0, 110.0], "a": 226.0, "b": 316.0,
                    "umf": umf_box}}}
@@ -225,7 +225,7 @@ def test_report_writes_every_file(tmp_path):
     assert results["timing"]["fluid"]["exponent"] == pytest.approx(-fit_power_law([1, 2, 4], [400, 18, 4])[0])
 
 
-def test_the_umf_criterion_uses_the_deeper_box_and_reports_the_slab_beside_it(tmp_path):
+def test_the_umf_criterion_uses_the_larger_box_and_reports_the_slab_beside_it(tmp_path):
     """With a U_mf box, the verdict on U_mf comes from it; the fluidized runs' slab is reported, without a verdict."""
     from fluidbed.validate import UMF_BED, _summarise, write_report
 
@@ -242,8 +242,8 @@ def test_the_umf_criterion_uses_the_deeper_box_and_reports_the_slab_beside_it(tm
                             "numpy": "2", "fluidbed": "0.1"})
     write_report(results, tmp_path)
     readme = (tmp_path / "README.md").read_text()
-    assert "### U_mf in the deeper box" in readme and "| 4 | fluid | 532 | 10 |" in readme
-    assert "10 diameters deep at the largest K" in readme
+    assert "### U_mf in the larger box" in readme and "| 4 | fluid | 1,702 | 16 | 16 |" in readme
+    assert "16 × 16 diameters across at the largest K" in readme
 
 
 # --- the fluidized runs' run folders (a tiny bed: 640 spheres of 1 mm at K = 1) ----------------------

@@ -1,16 +1,17 @@
 """Validation of the similarity law on a small simulated bed (``fluidbed validate similarity``).
 
 One real bed -- glass spheres d_O = 1 mm, 2600 kg/m^3, in air (1.205 kg/m^3, 1.8e-5 Pa s), a
-0.032 x 0.012 x 0.2 m slab, 10 240 real particles (a static bed ~0.024 m high), gas grid 4 x 25
-(8 mm cells) -- is simulated at K = 1, 2, 4 with both similarity methods (physics.md section 3;
-at K = 1 the two methods are the same run). For each (K, method):
+0.032 x 0.012 x 0.2 m slab, 10 240 real particles (a static bed ~0.024 m high), gas grid 4 x 50
+(cells 8 mm wide, 4 mm high: 8 mm high cells did not resolve the dense layer on the distributor at
+K = 1, see docs/validation/similarity/) -- is simulated at K = 1, 2, 4 with both similarity methods
+(physics.md section 3; at K = 1 the two methods are the same run). For each (K, method):
 
 (a) the packed bed (:func:`fluidbed.bed.create_bed`, cached; one bed per K serves both methods);
 (b) packed-branch pressure drops at U0 = 0.2, 0.4, 0.6 U_mf(Wen-Yu), particles free, fitted by
     dP = a U + b U^2 and intersected with the bed's buoyant weight per area -> U_mf; this is done
-    in the slab of the fluidized runs and in the same bed made deeper (``UMF_BED``: 10 d deep at
-    K = 4, the limit ``fluidbed scale`` warns below), whose U_mf is the one the criterion uses --
-    a slab a few diameters deep packs loosely against its walls, which moves U_mf by itself;
+    in the slab of the fluidized runs and in the same bed made wider and deeper (``UMF_BED``: 16 d
+    across both ways at K = 4), whose U_mf is the one the criterion uses -- a bed a few diameters
+    across packs loosely against its walls, which moves U_mf by itself;
 (c) a fluidized run at one U0 for every K, 2 x max(U_mf(Wen-Yu), the U_mf fitted at K = 1) (this
     slab packs looser than Wen-Yu's deep beds, so 2 U_mf(Wen-Yu) would barely fluidize it):
     time-mean dP (minus the gas head) over a window after a start-up transient, with a
@@ -22,7 +23,7 @@ at K = 1 the two methods are the same run). For each (K, method):
     for sensitivity branches of the fluidized runs (``fluidbed run --from``, e.g. a finer gas grid), the
     same numbers beside their source.
 
-Then the ratios to K = 1 (pass: dP within 3 %, U_mf in the deeper box within 10 %), the exponent of wall time per
+Then the ratios to K = 1 (pass: dP within 3 %, U_mf in the larger box within 10 %), the exponent of wall time per
 simulated second against K (ideal 4.5), and "Table 2 of fluidbed": the paper's bed at
 K = 1, 4, 8, 16, 32 with nominal counts and loads extrapolated from this machine's measured cost.
 
@@ -87,15 +88,18 @@ REAL_BED = {
     "lz": 0.2,
     "count": 10_240,
     "nx": 4,
-    "nz": 25,
+    "nz": 50,
     "seed": 2024,
     "settle_time": 0.3,
 }
 """The real bed of the validation (SI units); count = 10 240 gives N_L = N_O / K^3 exactly at K = 2, 4."""
 
-UMF_BED = {"ly": 0.04, "count": 34_048}
-"""Changes to ``REAL_BED`` for the U_mf criterion: the slab 0.04 m deep (40 d at K = 1, 10 d at K = 4)
-with the same static height (34 048 real particles: N_O / K^3 exact at K = 2, 4)."""
+UMF_BED = {"lx": 0.064, "ly": 0.064, "count": 108_928}
+"""Changes to ``REAL_BED`` for the U_mf criterion: a box 0.064 x 0.064 m across (64 d at K = 1, 16 d at
+K = 4) with the same static height (108 928 real particles: N_O / K^3 exact at K = 2, 4). In the
+0.032 x 0.04 m box used before (8 x 10 d at K = 4) the looser packing along the walls raised U_mf at
+K = 4 by 11 % against K = 1; widening the box to 16 d brought U_mf(K = 4) / U_mf(K = 2) from 1.09 to
+1.05 (docs/validation/similarity/)."""
 
 PAPER_COUNT = 1_228_800_000
 """Nominal real particle count of the paper's bed (Table 2, K = 1)."""
@@ -880,7 +884,7 @@ def _run_table(results: dict) -> list[str]:
 
 def _check_table(results: dict) -> list[str]:
     box = results.get("umf_bed") is not None
-    lines = ["| K | method | dP / dP(K=1) | within 3 %? | decided at 2 SE? | U_mf / U_mf(K=1)" + (" (deeper box)" if box else "")
+    lines = ["| K | method | dP / dP(K=1) | within 3 %? | decided at 2 SE? | U_mf / U_mf(K=1)" + (" (larger box)" if box else "")
              + " | within 10 %? |" + (" U_mf / U_mf(K=1) in the fluidized runs' slab (no verdict) |" if box else ""),
              "|---|---|---|---|---|---|---|" + ("---|" if box else "")]
     for c in results["checks"]:
@@ -955,13 +959,14 @@ def _block_table(results: dict) -> list[str]:
 
 
 def _umf_box_table(results: dict) -> list[str]:
-    lines = ["| K | method | N | depth/d | static height/d | static solids fraction | weight [Pa] "
+    lines = ["| K | method | N | width/d | depth/d | static height/d | static solids fraction | weight [Pa] "
              "| a [Pa s/m] | b [Pa s²/m²] | U_mf fit [m/s] | U_mf / Wen-Yu |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["runs"]:
         u = r["umf_box"]
         p = u["packed"]
-        lines.append(f"| {r['K']:g} | {r['label']} | {u['count']:,} | {u['depth_over_d']:.0f} "
+        lines.append(f"| {r['K']:g} | {r['label']} | {u['count']:,} | {results['umf_bed']['lx'] / u['diameter']:.0f} "
+                     f"| {u['depth_over_d']:.0f} "
                      f"| {u['static_height_over_d']:.1f} | {u['static_solids_fraction']:.3f} | {u['weight_Pa']:.2f} "
                      f"| {p['a']:.1f} | {p['b']:.1f} | {p['umf']:.4f} | {p['umf'] / u['umf_wen_yu']:.3f} |")
     return lines
@@ -1010,8 +1015,13 @@ def _exponent_lines(results: dict) -> list[str]:
     return out
 
 
+def _grid(results: dict) -> str:
+    return f"{results['real_bed']['nx']} × {results['real_bed']['nz']}"
+
+
 def _paper_lines(results: dict) -> list[str]:
     sc = results["step_cost"]
+    grid = _grid(results)
     lines = ["| K | d [mm] | nominal count | DEM dt [s] | depth/d "
              "| load, constant cost [wall per simulated s] | ratio "
              "| load, overhead + per-particle [wall per simulated s] | ratio | ideal K^-4.5 | paper (measured) |",
@@ -1028,7 +1038,7 @@ def _paper_lines(results: dict) -> list[str]:
         "measured in the K = 1 fluidized run (10 240 particles, gas included). Overhead + per-particle: "
         f"wall time per DEM step = {sc['overhead_s'] * 1e6:.3g} µs + {sc['per_particle_s'] * 1e9:.3g} ns × N, "
         "fitted (relative least squares) to all fluidized runs. Both are extrapolations far outside the "
-        "measured range (N ≤ 10 240 here; the gas grid here is 4 × 25, the paper's far larger), so the "
+        f"measured range (N ≤ 10 240 here; the gas grid here is {grid}, the paper's far larger), so the "
         "overhead term's share of the paper's bed is indicative only.",
     ]
     return lines
@@ -1044,15 +1054,16 @@ def _timing_markdown(results: dict) -> str:
         f"Machine: {m['cpu']}, {m['cores']} cores (numba threads: {m['numba_threads']}); "
         f"python {m['python']}, numba {m['numba']}, numpy {m['numpy']}, fluidbed {m['fluidbed']}.",
         "",
-        "**The machine was shared with other work during these runs** (other engineers' test suites); the "
-        "load averages (1, 5, 15 min) before and after each timed run are in the table, and `uptime` "
+        "**Other work may have shared the machine during these runs** (another run of this validation beside "
+        "it, test suites); the load averages (1, 5, 15 min) before and after each timed run are in the table, "
+        "and `uptime` "
         f"at the start and the end of the whole validation was: `{results['uptime_start']}` → "
         f"`{results['uptime_end']}`. Other work on the machine slows a timing by an amount that varies from run "
         "to run (this process itself counts 1.0 of the load); compare the load columns before comparing numbers.",
         "",
         "Timed: the fluidized run only (`time.perf_counter()` around `Simulation.run`, bed creation "
         "excluded, JIT already warm from the packed-branch runs), start-up transient and averaging window "
-        "together. The bed: 1 mm glass, 10 240 real particles, 0.032 × 0.012 × 0.2 m, gas grid 4 × 25, "
+        f"together. The bed: 1 mm glass, 10 240 real particles, 0.032 × 0.012 × 0.2 m, gas grid {_grid(results)}, "
         f"U0 = {results['settings']['fluidized_u0']:.3f} m/s; numba threads: {results['settings']['numba_threads']}.",
         "",
         *_timing_table(results),
@@ -1096,7 +1107,8 @@ def _readme(results: dict) -> str:
         f"{real['count']:,} of them (N_L = N_O/K³ exactly: 1 280 at K = 2, 160 at K = 4); air "
         f"{real['gas_density']} kg/m³, {real['gas_viscosity']} Pa s; U_mf (Wen–Yu) = {real['umf_wen_yu']:.4f} m/s.",
         f"- box {real['lx']} × {real['ly']} × {real['lz']} m (lid on), gas grid {real['nx']} × {real['nz']} "
-        f"({real['lx'] / real['nx'] * 1e3:g} mm cells), no-slip gas side walls, uniform inflow.",
+        f"(cells {real['lx'] / real['nx'] * 1e3:g} mm wide, {real['lz'] / real['nz'] * 1e3:g} mm high), "
+        "no-slip gas side walls, uniform inflow.",
         "- contact: k = 800 N/m, e = 0.9, μf = 0.3 (particles); walls e = 0.9 and **frictionless**, so the walls "
         "carry no weight when the bed is fluidized (and one packed bed per K serves every run).",
         "- weight line: the buoyant weight per area, (ρp − ρf,L) g V_solids / A (differs from M g / A by "
@@ -1115,13 +1127,14 @@ def _readme(results: dict) -> str:
         f"{results['settings'].get('min_blocks', 10)} blocks (blocks shorter than the ~0.3 s slug period "
         "overstate the error of a long mean of an oscillation; see the table of SE by block length below).",
         *([] if results.get("umf_bed") is None else [
-            f"- (b') U_mf criterion: the same packed branch in the same bed made deeper, "
+            f"- (b') U_mf criterion: the same packed branch in the same bed made wider and deeper, "
             f"{results['umf_bed']['lx']} × {results['umf_bed']['ly']} × {results['umf_bed']['lz']} m with "
-            f"{results['umf_bed']['count']:,} real particles (the same static height), so that the slab is "
-            f"{results['umf_bed']['ly'] / results['umf_bed']['diameter'] / max(r['K'] for r in results['runs']):.0f} "
-            "diameters deep at the largest K (`fluidbed scale` warns below 10). In the fluidized runs' slab "
-            "(3 d deep at K = 4) the bed packs looser against its walls and U_mf rises with K for that reason "
-            "alone (both columns are in the pass/fail table)."]),
+            f"{results['umf_bed']['count']:,} real particles (the same static height), so that the box is "
+            f"{results['umf_bed']['lx'] / results['umf_bed']['diameter'] / max(r['K'] for r in results['runs']):.0f}"
+            f" × {results['umf_bed']['ly'] / results['umf_bed']['diameter'] / max(r['K'] for r in results['runs']):.0f} "
+            "diameters across at the largest K. In the fluidized runs' slab (8 × 3 d at K = 4) the bed packs "
+            "looser against its walls and U_mf rises with K for that reason alone (both columns are in the "
+            "pass/fail table)."]),
         "",
         "## Results",
         "",
@@ -1132,7 +1145,7 @@ def _readme(results: dict) -> str:
         *_check_table(results),
         "",
         *([] if results.get("umf_bed") is None else [
-            "### U_mf in the deeper box", "", *_umf_box_table(results), ""]),
+            "### U_mf in the larger box", "", *_umf_box_table(results), ""]),
         "### Where the weight goes (time means over each window)",
         "",
         "With frictionless walls the bed's buoyant weight is carried by the gas pressure drop and by the "
