@@ -1084,6 +1084,8 @@ def _timing_markdown(results: dict) -> str:
 
 def _readme(results: dict) -> str:
     real = results["real_bed"]
+    umf_bed = results.get("umf_bed")
+    d_largest = None if umf_bed is None else umf_bed["diameter"] * max(r["K"] for r in results["runs"])
     ok = [c for c in results["checks"] if c["dp_pass"] and c["umf_pass"]]
     verdict = ("All criteria pass." if results["all_pass"] else
                f"{len(ok)} of {len(results['checks'])} (K, method) pairs pass both criteria; see below.")
@@ -1106,7 +1108,7 @@ def _readme(results: dict) -> str:
         f"- real particles: glass d = {real['diameter'] * 1e3:g} mm, {real['density']:g} kg/m³, "
         f"{real['count']:,} of them (N_L = N_O/K³ exactly: 1 280 at K = 2, 160 at K = 4); air "
         f"{real['gas_density']} kg/m³, {real['gas_viscosity']} Pa s; U_mf (Wen–Yu) = {real['umf_wen_yu']:.4f} m/s.",
-        f"- box {real['lx']} × {real['ly']} × {real['lz']} m (lid on), gas grid {real['nx']} × {real['nz']} "
+        f"- box {real['lx']} × {real['ly']} × {real['lz']} m (lid on), gas grid {_grid(results)} "
         f"(cells {real['lx'] / real['nx'] * 1e3:g} mm wide, {real['lz'] / real['nz'] * 1e3:g} mm high), "
         "no-slip gas side walls, uniform inflow.",
         "- contact: k = 800 N/m, e = 0.9, μf = 0.3 (particles); walls e = 0.9 and **frictionless**, so the walls "
@@ -1130,8 +1132,7 @@ def _readme(results: dict) -> str:
             f"- (b') U_mf criterion: the same packed branch in the same bed made wider and deeper, "
             f"{results['umf_bed']['lx']} × {results['umf_bed']['ly']} × {results['umf_bed']['lz']} m with "
             f"{results['umf_bed']['count']:,} real particles (the same static height), so that the box is "
-            f"{results['umf_bed']['lx'] / results['umf_bed']['diameter'] / max(r['K'] for r in results['runs']):.0f}"
-            f" × {results['umf_bed']['ly'] / results['umf_bed']['diameter'] / max(r['K'] for r in results['runs']):.0f} "
+            f"{results['umf_bed']['lx'] / d_largest:.0f} × {results['umf_bed']['ly'] / d_largest:.0f} "
             "diameters across at the largest K. In the fluidized runs' slab (8 × 3 d at K = 4) the bed packs "
             "looser against its walls and U_mf rises with K for that reason alone (both columns are in the "
             "pass/fail table)."]),
