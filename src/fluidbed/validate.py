@@ -1085,7 +1085,7 @@ def _timing_markdown(results: dict) -> str:
 def _readme(results: dict) -> str:
     real = results["real_bed"]
     umf_bed = results.get("umf_bed")
-    d_largest = None if umf_bed is None else umf_bed["diameter"] * max(r["K"] for r in results["runs"])
+    d_largest = real["diameter"] * max(r["K"] for r in results["runs"])
     ok = [c for c in results["checks"] if c["dp_pass"] and c["umf_pass"]]
     verdict = ("All criteria pass." if results["all_pass"] else
                f"{len(ok)} of {len(results['checks'])} (K, method) pairs pass both criteria; see below.")
@@ -1128,12 +1128,13 @@ def _readme(results: dict) -> str:
         f"{', '.join(f'{b:g}' for b in results['settings']['block_lengths'])} s that leave ≥ "
         f"{results['settings'].get('min_blocks', 10)} blocks (blocks shorter than the ~0.3 s slug period "
         "overstate the error of a long mean of an oscillation; see the table of SE by block length below).",
-        *([] if results.get("umf_bed") is None else [
+        *([] if umf_bed is None else [
             f"- (b') U_mf criterion: the same packed branch in the same bed made wider and deeper, "
-            f"{results['umf_bed']['lx']} × {results['umf_bed']['ly']} × {results['umf_bed']['lz']} m with "
-            f"{results['umf_bed']['count']:,} real particles (the same static height), so that the box is "
-            f"{results['umf_bed']['lx'] / d_largest:.0f} × {results['umf_bed']['ly'] / d_largest:.0f} "
-            "diameters across at the largest K. In the fluidized runs' slab (8 × 3 d at K = 4) the bed packs "
+            f"{umf_bed['lx']} × {umf_bed['ly']} × {umf_bed['lz']} m with "
+            f"{umf_bed['count']:,} real particles (the same static height), so that the box is "
+            f"{umf_bed['lx'] / d_largest:.0f} × {umf_bed['ly'] / d_largest:.0f} "
+            f"diameters across at the largest K. In the fluidized runs' slab ({real['lx'] / d_largest:.0f} × "
+            f"{real['ly'] / d_largest:.0f} d there) the bed packs "
             "looser against its walls and U_mf rises with K for that reason alone (both columns are in the "
             "pass/fail table)."]),
         "",
@@ -1145,7 +1146,7 @@ def _readme(results: dict) -> str:
         "",
         *_check_table(results),
         "",
-        *([] if results.get("umf_bed") is None else [
+        *([] if umf_bed is None else [
             "### U_mf in the larger box", "", *_umf_box_table(results), ""]),
         "### Where the weight goes (time means over each window)",
         "",
