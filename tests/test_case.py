@@ -187,15 +187,15 @@ def test_time_step_above_the_stable_limit():
 
 def test_time_step_limit_agrees_with_the_dem_engine():
     """The pre-run check rejects what DEMSystem would reject when it is built."""
-    from fluidbed.bed import contact_parameters
+    from fluidbed.similarity import contact_parameters
     from fluidbed.dem.system import DEMSystem, TimeStepError
 
     scaled = preflight(case_from_dict(base()))
     limit = scaled.contact_duration / 5
     pos = np.array([[0.01, 0.006, 0.01], [0.03, 0.006, 0.01]])
-    DEMSystem(np.array([0.05, 0.012, 0.2]), pos, 2e-3, 2500.0, contact=contact_parameters(scaled), dt=0.999 * limit)
+    DEMSystem(np.array([0.05, 0.012, 0.2]), pos, 2e-3, 2500.0, contact=contact_parameters(scaled.case), dt=0.999 * limit)
     with pytest.raises(TimeStepError):
-        DEMSystem(np.array([0.05, 0.012, 0.2]), pos, 2e-3, 2500.0, contact=contact_parameters(scaled), dt=1.01 * limit)
+        DEMSystem(np.array([0.05, 0.012, 0.2]), pos, 2e-3, 2500.0, contact=contact_parameters(scaled.case), dt=1.01 * limit)
 
 
 def test_a_spring_too_soft_for_the_virtual_bed_names_the_fix():

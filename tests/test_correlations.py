@@ -115,13 +115,6 @@ def test_relaxation_times():
     assert c.relaxation_time_terminal(u_t, RHO_P, RHO_F) < 0.5 * c.relaxation_time_stokes(D, RHO_P, MU)
 
 
-def test_static_overlap():
-    # 0.6 rho_p g H at the bottom of the paper's 1 m bed, d = 4.64 mm, k = 800: delta/d = 0.0891
-    sigma = c.bed_pressure_drop(0.4, RHO_P, 0.0, 1.0)
-    d = 16 * D
-    assert c.static_overlap(sigma, d, 800.0) / d == pytest.approx(0.0891, rel=1e-3)
-
-
 def test_array_inputs_broadcast():
     d = np.array([D, 4 * D, 16 * D])
     assert c.archimedes(d, RHO_P, RHO_F, MU).shape == (3,)

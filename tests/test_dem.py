@@ -86,11 +86,12 @@ def test_a_bed_at_rest_rests_its_whole_weight_on_the_floor():
 
 
 def test_oblique_sliding_impact_spin():
-    """A sphere that slides throughout leaves with w r = 5/2 mu (1 + e) v_n (Coulomb impulse)."""
-    e, mu, vn, vt = 0.9, 0.3, 0.5, 5.0
+    """A sphere that slides throughout leaves with w r = 5/2 mu (1 + e) v_n (Coulomb impulse). The spring is
+    stiff enough that the lever arm r - delta is r within 0.5 % (at 800 N/m delta would reach 8 % of r)."""
+    e, mu, vn, vt, k = 0.9, 0.3, 0.5, 5.0, 8.0e4
     box = np.array([0.1, 0.1, 0.1])
-    contact = ContactParameters(wall_restitution=(e,) * 6, wall_friction=(mu,) * 6)
-    t_c = contact_duration(800.0, MASS, e)
+    contact = ContactParameters(stiffness=k, wall_restitution=(e,) * 6, wall_friction=(mu,) * 6)
+    t_c = contact_duration(k, MASS, e)
     s = DEMSystem(box, np.array([[0.05, 0.05, R + 1e-6]]), R, RHO, contact=contact, gravity=NO_GRAVITY,
                   dt=t_c / 400)
     s.vel[0] = [vt, 0.0, -vn]

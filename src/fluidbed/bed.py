@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from .dem.fill import lattice_fill, settle
-from .dem.system import ContactParameters, DEMSystem
-from .similarity import PACKING_FRACTION, ScaledCase
+from .dem.system import DEMSystem
+from .similarity import PACKING_FRACTION, ScaledCase, contact_parameters
 
-__all__ = ["PackedBed", "contact_parameters", "create_bed", "dem_system_class", "bed_cache_dir", "fill_count", "HEIGHT_MODE_EXTRA"]
+__all__ = ["PackedBed", "create_bed", "dem_system_class", "bed_cache_dir", "fill_count", "HEIGHT_MODE_EXTRA"]
 
 
 @dataclass
@@ -33,22 +33,6 @@ class PackedBed:
     @property
     def n(self) -> int:
         return self.pos.shape[0]
-
-
-def contact_parameters(scaled: ScaledCase) -> ContactParameters:
-    """The DEM contact parameters of a case (walls in the order left, right, front, back, bottom, top)."""
-    case = scaled.case
-    walls = case.walls.resolved()
-    return ContactParameters(
-        stiffness=case.contact.stiffness,
-        tangential_stiffness_ratio=case.contact.tangential_stiffness_ratio,
-        restitution=case.contact.restitution,
-        friction=case.contact.friction,
-        tangential_damping_ratio=case.contact.tangential_damping_ratio,
-        wall_restitution=tuple(e for e, _ in walls),
-        wall_friction=tuple(mu for _, mu in walls),
-        wall_active=(True, True, True, True, True, case.domain.lid),
-    )
 
 
 def dem_system_class(device: str) -> type[DEMSystem]:
@@ -129,7 +113,7 @@ def create_bed(scaled: ScaledCase, use_cache: bool = True, progress=None) -> Pac
     n = fill_count(scaled)
     radius = _radii(scaled, n, rng)
     pos = lattice_fill(box, n, 2.0 * radius.max(), rng)
-    contact = contact_parameters(scaled)
+    contact = contact_parameters(scaled.case)
     engine = dem_system_class(case.device)
     system = engine(box, pos, radius, case.particles.density, contact=contact, dt=scaled.dt)
     first = max(case.time.settle_time, 0.05)

@@ -20,6 +20,8 @@ from typing import Annotated, Any, Literal, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .dem.contact import CONTACT_LAWS
+
 __all__ = [
     "Case",
     "CaseError",
@@ -80,14 +82,33 @@ class Particles(_Table):
 
 
 class Contact(_Table):
-    """Linear spring-dashpot contact with a Coulomb friction slider (Tsuji et al. 1993)."""
+    """The contact law and its constants (fluidbed.dem.contact.CONTACT_LAWS; docs/physics.md section 1)."""
 
-    model: Literal["linear"] = "linear"
-    stiffness: float = Field(800.0, gt=0.0, le=1.0e12, description="normal spring constant k_n [N/m]")
-    tangential_stiffness_ratio: float = Field(2.0 / 7.0, gt=0.0, le=1.0, description="k_t / k_n [-]")
+    model: str = Field("linear", description="contact law: " + "; ".join(
+        f"{law.name} ({law.description})" for law in CONTACT_LAWS.values()))
+    stiffness: float = Field(800.0, gt=0.0, le=1.0e12, description="normal spring constant k_n of the linear law [N/m]")
+    tangential_stiffness_ratio: float = Field(2.0 / 7.0, gt=0.0, le=1.0, description="k_t / k_n of the linear law [-]")
+    young_modulus: float | None = Field(None, gt=0.0, le=1.0e13,
+                                        description="Young's modulus E of the particles and walls, hertz_mindlin [Pa]")
+    poisson_ratio: float = Field(0.3, ge=0.0, lt=0.5, description="Poisson ratio nu, hertz_mindlin [-]")
+    impact_velocity: float = Field(1.0, gt=0.0, le=100.0,
+                                   description="impact speed whose Hertz contact duration sets the time step, "
+                                               "hertz_mindlin (faster impacts are shorter, t_c ~ v^-1/5) [m/s]")
     restitution: float = Field(0.9, gt=0.0, le=1.0, description="particle-particle restitution e [-]")
     friction: float = Field(0.3, ge=0.0, le=2.0, description="particle-particle friction coefficient [-]")
     tangential_damping_ratio: float = Field(0.5, ge=0.0, le=1.0, description="eta_t / eta_n [-]")
+    rolling_friction: float = Field(0.0, ge=0.0, le=1.0,
+                                    description="rolling friction coefficient mu_r of every contact (constant "
+                                                "torque mu_r R* |F_n|) [-]")
+
+    @model_validator(mode="after")
+    def _law_and_its_constants(self) -> "Contact":
+        if self.model not in CONTACT_LAWS:
+            raise ValueError(f"contact.model: {self.model!r} is not a contact law (allowed: {', '.join(CONTACT_LAWS)})")
+        if self.model == "hertz_mindlin" and self.young_modulus is None:
+            raise ValueError("contact.young_modulus: the hertz_mindlin law needs Young's modulus [Pa] "
+                             "(allowed: > 0 and <= 1e13)")
+        return self
 
 
 class WallProperties(_Table):

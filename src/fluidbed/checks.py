@@ -116,6 +116,13 @@ def _check_overlap(scaled) -> None:
     if not estimate > OVERLAP_ESTIMATE_LIMIT:
         return
     case = scaled.case
+    if case.contact.model == "hertz_mindlin":  # static overlap ~ E^-2/3
+        e = case.contact.young_modulus
+        raise CaseError(f"contact.young_modulus = {e:g} Pa: too soft for the virtual bed at K = {scaled.K:g}: the "
+                        f"overlap at the bottom of the static bed is estimated at {estimate:.3g} d, and the settled "
+                        f"bed's largest is about twice that, above the {OVERLAP_LIMIT:g} d at which a run stops "
+                        f"(allowed: contact.young_modulus > {e * (estimate / OVERLAP_ESTIMATE_LIMIT) ** 1.5:.4g} Pa); "
+                        f"e.g. --set contact.young_modulus={_round_up(e * (estimate / OVERLAP_MAX_FRACTION) ** 1.5):g}")
     k = case.contact.stiffness
     k_min = k * estimate / OVERLAP_ESTIMATE_LIMIT
     k_fix = _round_up(k * estimate / OVERLAP_MAX_FRACTION)  # to no more than the warning's overlap

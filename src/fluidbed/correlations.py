@@ -29,7 +29,6 @@ __all__ = [
     "bubble_rise_velocity",
     "relaxation_time_stokes",
     "relaxation_time_terminal",
-    "static_overlap",
 ]
 
 G = 9.81
@@ -162,14 +161,3 @@ def relaxation_time_terminal(u_t, rho_p, rho_f, g=G):
     it reduces to :func:`relaxation_time_stokes` in the Stokes regime.
     """
     return rho_p * np.asarray(u_t, dtype=float) / ((rho_p - rho_f) * g)
-
-
-def static_overlap(stress, d, k):
-    """Estimated contact overlap under a compressive stress, delta = sigma d^2 / k [m].
-
-    Each sphere carries the load sigma d^2 of one d x d patch on a linear spring k [N/m];
-    sigma [Pa] is the weight of the solids above per unit area (phi rho_p g H at the
-    bottom of a static bed of height H). An order-of-magnitude estimate, good to a
-    factor of order one (the packing's contact network is not resolved).
-    """
-    return stress * np.asarray(d, dtype=float) ** 2 / k

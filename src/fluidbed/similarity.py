@@ -36,10 +36,9 @@ from fluidbed.correlations import (
     reynolds_mf_wen_yu,
     sphere_mass,
     sphere_volume,
-    static_overlap,
     umf_wen_yu,
 )
-from fluidbed.dem.contact import contact_duration
+from fluidbed.dem.system import ContactParameters
 from fluidbed.gas.drag import terminal_velocity
 
 __all__ = [
@@ -51,6 +50,7 @@ __all__ = [
     "fluidization_warning",
     "static_bed",
     "overlap_fraction",
+    "impact_overlap_fraction",
     "nominal_count",
     "DEM_THROUGHPUT",
     "PACKING_FRACTION",
@@ -143,6 +143,29 @@ class ScaledCase:
     """DEM step used: case.time.dt if set (taken as the virtual bed's step), else dt_default [s]"""
 
 
+def contact_parameters(case: Case) -> ContactParameters:
+    """The DEM contact parameters of a case (walls in the order left, right, front, back, bottom, top). The
+    similarity law keeps them all: the linear law's spring, Hertz-Mindlin's E and nu, friction, restitution,
+    rolling friction (docs/physics.md section 3)."""
+    c = case.contact
+    walls = case.walls.resolved()
+    return ContactParameters(
+        model=c.model,
+        stiffness=c.stiffness,
+        tangential_stiffness_ratio=c.tangential_stiffness_ratio,
+        young_modulus=c.young_modulus,
+        poisson_ratio=c.poisson_ratio,
+        impact_velocity=c.impact_velocity,
+        restitution=c.restitution,
+        friction=c.friction,
+        tangential_damping_ratio=c.tangential_damping_ratio,
+        rolling_friction=c.rolling_friction,
+        wall_restitution=tuple(e for e, _ in walls),
+        wall_friction=tuple(mu for _, mu in walls),
+        wall_active=(True, True, True, True, True, case.domain.lid),
+    )
+
+
 def nominal_count(count: int, K: float) -> int:
     """N_L = N_O / K^3 in exact rational arithmetic, rounded to the nearest integer (halves up).
 
@@ -197,11 +220,12 @@ def scale(case: Case, K: float | None = None, method: str | None = None, count_m
         rho_f, mu, d_drag = gas.density, gas.viscosity, d_o
 
     mass = float(sphere_mass(d_l, particles.density))
-    t_c = contact_duration(contact.stiffness, 0.5 * mass, contact.restitution)
-    t_c0 = contact_duration(contact.stiffness, 0.5 * mass, 1.0)
-    smallest = float(sphere_mass(d_l * (1.0 - particles.diameter_spread), particles.density))
-    t_c_min = contact_duration(contact.stiffness, 0.5 * smallest, contact.restitution)
-    dt_default = t_c_min / case.time.steps_per_contact
+    law = contact_parameters(case)
+    t_c = law.contact_duration(mass, 0.5 * d_l)
+    t_c0 = law.contact_duration(mass, 0.5 * d_l, 1.0)
+    d_min = d_l * (1.0 - particles.diameter_spread)
+    t_c_min = law.contact_duration(float(sphere_mass(d_min, particles.density)), 0.5 * d_min)
+    dt_default = t_c_min / law.steps_per_contact(case.time.steps_per_contact)
     return ScaledCase(
         case=case,
         K=K,
@@ -312,15 +336,43 @@ def _column(scaled: ScaledCase, dt: float, dem_throughput: float) -> dict[str, f
         "cell_z_over_d": case.domain.lz / case.gas.nz / d,
         "depth_over_d": case.domain.ly / d,
         "overlap_over_d": overlap_fraction(scaled),
+        "impact_overlap_over_d": impact_overlap_fraction(scaled),
         "gas_inertia": scaled.gas_density * case.gas.u0**2 / stress,
     }
 
 
+def impact_overlap_fraction(scaled: ScaledCase) -> float:
+    """Largest overlap of an elastic head-on impact of two virtual particles at contact.impact_velocity, over d
+    [-]: v sqrt(m* / k) for the linear law, (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) for Hertz (Johnson 1985)."""
+    c, d = scaled.case.contact, scaled.diameter
+    m_eff, v = 0.5 * scaled.particle_mass, c.impact_velocity
+    if c.model == "linear":
+        return v * math.sqrt(m_eff / c.stiffness) / d
+    law = contact_parameters(scaled.case)
+    e_star = law.law.parameters(law, 1.0)[0]
+    return (15.0 * m_eff * v * v / (16.0 * e_star * math.sqrt(0.25 * d))) ** 0.4 / d
+
+
+def _step_note(scaled: ScaledCase) -> str:
+    """How the DEM step was chosen (the ``dt`` note of :func:`report`)."""
+    case = scaled.case
+    if case.time.dt is not None:
+        return "virtual: case.time.dt"
+    steps = contact_parameters(case).steps_per_contact(case.time.steps_per_contact)
+    if steps > case.time.steps_per_contact:
+        return (f"t_c/{steps:.3g}: more than time.steps_per_contact = {case.time.steps_per_contact:g} because "
+                f"e < 0.3 needs 30 alpha(e) steps per contact to keep e within 1 %")
+    return f"t_c/{steps:g} (time.steps_per_contact)"
+
+
 def overlap_fraction(scaled: ScaledCase) -> float:
-    """Estimated overlap at the bottom of the static virtual bed as a fraction of d [-]: sigma / k, with sigma
-    the solids weight per area (:func:`static_bed`) and k the contact stiffness (``overlap / d`` of :func:`report`)."""
+    """Estimated overlap at the bottom of the static virtual bed as a fraction of d [-]: each sphere carries
+    the load sigma d^2 of one d x d patch (sigma the solids weight per area, :func:`static_bed`), taken by the
+    contact law of two such spheres (the linear law: delta = sigma d^2 / k; ``overlap / d`` of :func:`report`).
+    An order-of-magnitude estimate, good to a factor of order one (the contact network is not resolved)."""
     stress = static_bed(scaled)[2]
-    return float(static_overlap(stress, scaled.diameter, scaled.case.contact.stiffness)) / scaled.diameter
+    d = scaled.diameter
+    return contact_parameters(scaled.case).overlap_under(stress * d * d, 0.5 * d) / d
 
 
 _ROWS = (
@@ -348,6 +400,7 @@ _ROWS = (
     ("cell_z_over_d", "cell height / d", "-"),
     ("depth_over_d", "bed depth / d", "-"),
     ("overlap_over_d", "overlap / d at the bed bottom", "-"),
+    ("impact_overlap_over_d", "overlap / d of an impact", "-"),
     ("gas_inertia", "rho_f U0^2 / bed weight per area", "-"),
 )
 
@@ -385,10 +438,12 @@ def report(scaled: ScaledCase, dem_throughput: float = DEM_THROUGHPUT) -> dict:
         "bed_height": estimate if scaled.count is not None else "",
         "drag_diameter": "beta evaluated at the real diameter" if scaled.method == "drag" else "",
         "terminal_velocity": f"lone particle, drag law {case.gas.drag}",
-        "contact_duration": "m_eff = m/2, k and e unchanged",
-        "dt": f"t_c/{case.time.steps_per_contact:g}" if case.time.dt is None else "virtual: case.time.dt",
+        "contact_duration": ("m_eff = m/2, k and e unchanged: t_c ~ K^1.5" if case.contact.model == "linear" else
+                             f"elastic, head-on at {case.contact.impact_velocity:g} m/s; E, nu and e unchanged: t_c ~ K"),
+        "dt": _step_note(scaled),
+        "impact_overlap_over_d": f"head-on at contact.impact_velocity = {case.contact.impact_velocity:g} m/s",
         "cost_per_second": f"N x steps / {dem_throughput:.3g} particle-steps/s",
-        "overlap_over_d": "estimate sigma d / k, sigma = solids weight per area",
+        "overlap_over_d": "estimate: the contact law under sigma d^2, sigma = solids weight per area",
         "gas_inertia": "the gas's dynamic pressure against sigma; x K under the fluid law",
     }
     quantities = {}
@@ -408,6 +463,12 @@ def report(scaled: ScaledCase, dem_throughput: float = DEM_THROUGHPUT) -> dict:
         None if case.time.dt is None else scaled.dt / scaled.contact_duration,
         v["gas_inertia"] if case.gas.enabled else None,
     )
+    if v["impact_overlap_over_d"] > OVERLAP_MAX_FRACTION:
+        stiffer = ("contact.stiffness (overlap ~ k^-1/2)" if case.contact.model == "linear" else
+                   "contact.young_modulus (overlap ~ E^-2/5)")
+        warnings.append(f"overlap / d of a head-on impact at {case.contact.impact_velocity:g} m/s = "
+                        f"{v['impact_overlap_over_d']:.3g} > {OVERLAP_MAX_FRACTION:g}: the contact is too soft; "
+                        f"raise {stiffer}")
     if (packed := fluidization_warning(scaled)) is not None:
         warnings.append(packed)
     return {

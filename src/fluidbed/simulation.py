@@ -31,13 +31,13 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import __version__
-from .bed import PackedBed, contact_parameters, create_bed, dem_system_class
+from .bed import PackedBed, create_bed, dem_system_class
 from .coupling import GasCoupling
 from .gas.grid import Grid2D
 from .gas.solver import GasSolver, GasSolverDivergence
 from .io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
 from .io.frames import FrameFile, FrameWriteError
-from .similarity import ScaledCase
+from .similarity import ScaledCase, contact_parameters
 
 __all__ = ["Simulation", "SimulationUnstable", "FrameReporter", "CheckpointReporter", "ProgressReporter",
            "resume_simulation", "OVERLAP_LIMIT", "CHECKPOINT_FORMAT"]
@@ -69,7 +69,7 @@ class Simulation:
             bed = create_bed(scaled, use_cache=use_cache, progress=progress)
         self.box = np.array([case.domain.lx, case.domain.ly, case.domain.lz])
         self.dem = dem_system_class(case.device)(self.box, bed.pos, bed.radius, case.particles.density,
-                                                 contact=contact_parameters(scaled), dt=scaled.dt)
+                                                 contact=contact_parameters(scaled.case), dt=scaled.dt)
         self.grid = None
         self.coupling = None
         if case.gas.enabled:

@@ -73,8 +73,10 @@ _cell_index_gpu = cuda.jit(device=True)(_cell_index.py_func)
 def _k_kick_drift(pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt, pos_at_build, moved):
     i = cuda.grid(1)
     if i < pos.shape[0]:
-        d_sq = _kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt, pos_at_build)
+        d_sq, v_sq = _kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt,
+                                     pos_at_build)
         cuda.atomic.max(moved, 0, d_sq)
+        cuda.atomic.max(moved, 1, v_sq)
 
 
 @cuda.jit(cache=True)
@@ -92,13 +94,18 @@ def _k_body_forces(mass, gravity, external_force, external_torque, force, torque
 
 
 @cuda.jit(cache=True)
-def _k_pair_forces(pos, vel, omega, radius, mass, neighbor, n_neighbors, cap, history,
-                   kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt, force, torque):
+def _k_pair_forces(pos, vel, omega, radius, inv_mass, neighbor, n_neighbors, cap, last_force, history,
+                   law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Forces of all contacts of particle i from its row of the full list (gather only)."""
     i = cuda.grid(1)
     if i >= pos.shape[0]:
         return
-    xi, yi, zi, vxi, vyi, vzi, oxi, oyi, ozi, ri = _sphere_state(i, pos, vel, omega, radius)
+    xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri = _sphere_state(i, pos, vel, omega, radius)
+    params = (p0, p1, p2, damping_ratio, friction, rolling_friction)
+    inv_i = inv_mass[i]
+    axi = last_force[i, 0] * inv_i
+    ayi = last_force[i, 1] * inv_i
+    azi = last_force[i, 2] * inv_i
     fxi = 0.0
     fyi = 0.0
     fzi = 0.0
@@ -107,9 +114,9 @@ def _k_pair_forces(pos, vel, omega, radius, mass, neighbor, n_neighbors, cap, hi
     tzi = 0.0
     for k in range(min(n_neighbors[i], cap)):
         p = i * cap + k
-        touching, fx, fy, fz, tx, ty, tz = _pair_contact(
-            xi, yi, zi, vxi, vyi, vzi, oxi, oyi, ozi, ri, mass[i], neighbor[p], p, pos, vel, omega, radius, mass,
-            history, kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt)
+        touching, fx, fy, fz, tx, ty, tz, _, _, _ = _pair_contact(
+            xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, azi, neighbor[p], p, pos, vel, omega, radius,
+            inv_mass, last_force, history, law, params, reach, dt)
         if touching:
             fxi += fx
             fyi += fy
@@ -120,18 +127,18 @@ def _k_pair_forces(pos, vel, omega, radius, mass, neighbor, n_neighbors, cap, hi
     force[i, 0] += fxi
     force[i, 1] += fyi
     force[i, 2] += fzi
-    torque[i, 0] += ri * txi
-    torque[i, 1] += ri * tyi
-    torque[i, 2] += ri * tzi
+    torque[i, 0] += txi
+    torque[i, 1] += tyi
+    torque[i, 2] += tzi
 
 
 @cuda.jit(cache=True)
-def _k_wall_forces(pos, vel, omega, radius, mass, box, wall_active, wall_alpha, wall_friction,
-                   kn, kt, damping_ratio, dt, wall_history, force, torque):
+def _k_wall_forces(pos, vel, omega, radius, mass, last_force, box, wall_active, wall_params, wall_friction,
+                   law, damping_ratio, rolling_friction, dt, wall_history, force, torque):
     i = cuda.grid(1)
     if i < pos.shape[0]:
-        _wall_contacts(i, pos, vel, omega, radius, mass, box, wall_active, wall_alpha, wall_friction,
-                       kn, kt, damping_ratio, dt, wall_history, force, torque)
+        _wall_contacts(i, pos, vel, omega, radius, mass, last_force, box, wall_active, wall_params, wall_friction,
+                       law, damping_ratio, rolling_friction, dt, wall_history, force, torque)
 
 
 @cuda.jit(cache=True)
@@ -365,13 +372,14 @@ class CudaDEMSystem(DEMSystem):
         self._device["gravity"] = cuda.to_device(self.gravity)
         self._device["box"] = cuda.to_device(self.box)
         self._device["wall_active"] = cuda.to_device(self._wall_active)
-        self._device["wall_alpha"] = cuda.to_device(self._wall_alpha)
+        self._device["wall_params"] = cuda.to_device(self._wall_params)
         self._device["wall_friction"] = cuda.to_device(self._wall_friction)
         grid = self._grid
         self._device["order"] = cuda.to_device(grid.order)
         self._device["counts"] = cuda.to_device(grid.counts)
         self._device["inv_size"] = cuda.to_device(grid.inv_size)
-        self._device["moved"] = cuda.to_device(np.zeros(1))
+        self._device["moved"] = cuda.to_device(np.zeros(2))
+        self._device["last_force"] = cuda.to_device(np.zeros_like(self._host["force"]))
         self._stale.clear()
         self._build_list(carry=False)
         history = np.zeros((max(self.n * self._cap, 1), 3))
@@ -447,28 +455,32 @@ class CudaDEMSystem(DEMSystem):
             super()._compute_forces()
             return
         c, d, n = self.contact, self._device, self.n
+        d["force"], d["last_force"] = d["last_force"], d["force"]  # the contact law reads the last step's
         launch(_k_body_forces, n, d["mass"], d["gravity"], d["external_force"], d["external_torque"],
                d["force"], d["torque"])
-        launch(_k_pair_forces, n, d["pos"], d["vel"], d["omega"], d["radius"], d["mass"], d["neighbor"],
-               d["n_neighbors"], self._cap, d["history"], c.stiffness, c.tangential_stiffness, self._alpha_n,
-               self._eta_uniform, c.tangential_damping_ratio, c.friction, self.dt, d["force"], d["torque"])
-        launch(_k_wall_forces, n, d["pos"], d["vel"], d["omega"], d["radius"], d["mass"], d["box"],
-               d["wall_active"], d["wall_alpha"], d["wall_friction"], c.stiffness, c.tangential_stiffness,
-               c.tangential_damping_ratio, self.dt, d["wall_history"], d["force"], d["torque"])
+        p0, p1, p2 = self._params
+        launch(_k_pair_forces, n, d["pos"], d["vel"], d["omega"], d["radius"], d["inv_mass"], d["neighbor"],
+               d["n_neighbors"], self._cap, d["last_force"], d["history"], self._law, p0, p1, p2, c.tangential_damping_ratio,
+               c.friction, c.rolling_friction, self._reach, self.dt, d["force"], d["torque"])
+        launch(_k_wall_forces, n, d["pos"], d["vel"], d["omega"], d["radius"], d["mass"], d["last_force"], d["box"],
+               d["wall_active"], d["wall_params"], d["wall_friction"], self._law, c.tangential_damping_ratio,
+               c.rolling_friction, self.dt, d["wall_history"], d["force"], d["torque"])
 
     def step(self, n_steps: int = 1, external=None) -> None:
         """Advance ``n_steps`` steps on the GPU; ``external(self)`` may refill the device external_force."""
         d, n = self._device, self.n
         half = 0.5 * self.dt
         limit_sq = (0.5 * self._list_skin) ** 2
-        zero = np.zeros(1)
+        zero = np.zeros(2)
         moved = d["moved"]
         for _ in range(n_steps):
             moved.copy_to_device(zero)
             launch(_k_kick_drift, n, d["pos"], d["vel"], d["omega"], d["force"], d["torque"], d["inv_mass"],
                    d["inv_inertia"], half, self.dt, d["pos_at_build"], moved)
             self._stale.update(("pos", "vel", "omega"))
-            if moved.copy_to_host()[0] > limit_sq:
+            moved_sq, speed_sq = moved.copy_to_host()
+            self._reach = math.sqrt(speed_sq) * self.dt
+            if moved_sq > limit_sq:
                 self.rebuild()
             if external is not None:
                 external(self)

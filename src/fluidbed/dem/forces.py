@@ -10,9 +10,10 @@ import math
 
 from numba import njit, prange
 
-from .contact import contact_force
+from .contact import contact_force, contact_law
 
-__all__ = ["body_force", "body_forces", "sphere_state", "pair_contact", "pair_forces", "wall_contacts", "wall_forces"]
+__all__ = ["body_force", "body_forces", "elastic_load", "sphere_state", "pair_contact", "pair_forces", "wall_contacts",
+           "wall_forces"]
 
 
 @njit(cache=True, inline="always")
@@ -33,23 +34,29 @@ def body_forces(mass, gravity, external_force, external_torque, force, torque):
 
 @njit(cache=True, inline="always")
 def sphere_state(i, pos, vel, omega, radius):
-    """(x, y, z, vx, vy, vz, r wx, r wy, r wz, r) of sphere i: what :func:`pair_contact` takes for i."""
-    r = radius[i]
+    """(x, y, z, vx, vy, vz, wx, wy, wz, r) of sphere i: what :func:`pair_contact` takes for i."""
     return (pos[i, 0], pos[i, 1], pos[i, 2], vel[i, 0], vel[i, 1], vel[i, 2],
-            r * omega[i, 0], r * omega[i, 1], r * omega[i, 2], r)
+            omega[i, 0], omega[i, 1], omega[i, 2], radius[i])
 
 
 @njit(cache=True, inline="always")
-def pair_contact(xi, yi, zi, vxi, vyi, vzi, oxi, oyi, ozi, ri, mi, j, p, pos, vel, omega, radius, mass, history,
-                 kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt):
-    """Contact of sphere i (position, velocity, r_i w_i, radius, mass given) with sphere j, history row p.
+def pair_contact(xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, azi, j, p, pos, vel, omega, radius,
+                 inv_mass, last_force, history, law, params, reach, dt):
+    """Contact of sphere i (position, velocity, angular velocity, radius, 1/mass, acceleration of the last step
+    given) with sphere j, history row p; ``last_force`` holds every sphere's total force of the last step;
+    ``law`` and ``params`` = (p0, p1, p2, eta_t / eta_n, mu_f, mu_r): the contact law and its constants
+    (:func:`fluidbed.dem.contact.contact_force`).
 
-    Returns (touching, fx, fy, fz, tx, ty, tz): the force on i [N] and n x F_t [N] (the torque on
-    i is r_i n x F_t, on j r_j n x F_t); stores the new tangential displacement in history[p]
-    (zeroed when the spheres do not touch). ``eta_uniform`` > 0 is the normal damping of every
-    pair when all masses are equal; otherwise eta_n = alpha_n sqrt(k_n m_i m_j / (m_i + m_j)).
-    Shared by the CPU half-list loop and the GPU full-list kernel (the pair seen from j gives
-    exactly the opposite force: every input changes sign exactly).
+    The pair is in contact when its overlap delta = r_i + r_j - |x_j - x_i| is positive at the end of
+    the step, delta + |v_n| dt / 2 > 0 (:mod:`fluidbed.dem.contact`); ``reach`` >= |v_n| dt / 2 for every
+    pair (from the fastest particle) lets the pairs farther apart be passed over at once. The contact
+    point is the middle of the overlap: the lever arms are r_i - delta/2 and r_j - delta/2, which sum to
+    the distance of the centres, so that the pair conserves angular momentum.
+
+    Returns (touching, fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz): the force on i [N] (j gets its opposite)
+    and the torques on i and on j [N m]; stores the new tangential displacement in history[p] (zeroed when
+    the spheres are not in contact). Shared by the CPU half-list loop and the GPU full-list kernel (the
+    pair seen from j gives exactly the opposite force: every input changes sign exactly).
     """
     dx = pos[j, 0] - xi
     dy = pos[j, 1] - yi
@@ -57,45 +64,75 @@ def pair_contact(xi, yi, zi, vxi, vyi, vzi, oxi, oyi, ozi, ri, mi, j, p, pos, ve
     rj = radius[j]
     rsum = ri + rj
     dist_sq = dx * dx + dy * dy + dz * dz
-    if dist_sq >= rsum * rsum:
+    far = rsum + reach
+    touching = dist_sq < far * far
+    if touching:
+        dist = math.sqrt(dist_sq)
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        delta = rsum - dist
+        vjx = vel[j, 0]
+        vjy = vel[j, 1]
+        vjz = vel[j, 2]
+        vn = (vxi - vjx) * nx + (vyi - vjy) * ny + (vzi - vjz) * nz
+        touching = delta + 0.5 * abs(vn) * dt > 0.0
+    if not touching:
         if history[p, 0] != 0.0 or history[p, 1] != 0.0 or history[p, 2] != 0.0:
             history[p, 0] = 0.0
             history[p, 1] = 0.0
             history[p, 2] = 0.0
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    dist = math.sqrt(dist_sq)
-    inv = 1.0 / dist
-    nx = dx * inv
-    ny = dy * inv
-    nz = dz * inv
-    # surface velocity of i relative to j at the contact: v_i - v_j + (r_i w_i + r_j w_j) x n
-    wx = oxi + rj * omega[j, 0]
-    wy = oyi + rj * omega[j, 1]
-    wz = ozi + rj * omega[j, 2]
-    vrx = vxi - vel[j, 0] + (wy * nz - wz * ny)
-    vry = vyi - vel[j, 1] + (wz * nx - wx * nz)
-    vrz = vzi - vel[j, 2] + (wx * ny - wy * nx)
-    if eta_uniform > 0.0:
-        eta_n = eta_uniform
-    else:
-        mj = mass[j]
-        eta_n = alpha_n * math.sqrt(kn * mi * mj / (mi + mj))
-    fx, fy, fz, ftx, fty, ftz, hx, hy, hz = contact_force(
-        nx, ny, nz, rsum - dist, vrx, vry, vrz, eta_n, kn, kt, damping_ratio, friction, dt,
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    arm_i = ri - 0.5 * delta
+    arm_j = rj - 0.5 * delta
+    wjx = omega[j, 0]
+    wjy = omega[j, 1]
+    wjz = omega[j, 2]
+    # surface velocity of i relative to j at the contact point: v_i - v_j + (a_i w_i + a_j w_j) x n
+    wx = arm_i * wxi + arm_j * wjx
+    wy = arm_i * wyi + arm_j * wjy
+    wz = arm_i * wzi + arm_j * wjz
+    vrx = vxi - vjx + (wy * nz - wz * ny)
+    vry = vyi - vjy + (wz * nx - wx * nz)
+    vrz = vzi - vjz + (wx * ny - wy * nx)
+    inv_j = inv_mass[j]
+    # the pair's approach acceleration at the last step (fluidbed.dem.contact: the dashpot's velocity)
+    an = ((axi - last_force[j, 0] * inv_j) * nx + (ayi - last_force[j, 1] * inv_j) * ny
+          + (azi - last_force[j, 2] * inv_j) * nz)
+    p0, p1, p2, damping_ratio, friction, rolling_friction = params
+    m_eff = 1.0 / (inv_i + inv_j)
+    r_eff = ri * rj / rsum if law != 0 else ri  # the linear law does not use it
+    i_eff = 0.0
+    if rolling_friction > 0.0:  # I = 0.4 m r^2
+        i_eff = 0.4 / (1.0 / (ri * ri * inv_i) + 1.0 / (rj * rj * inv_j))
+    fx, fy, fz, ftx, fty, ftz, mx, my, mz, hx, hy, hz = contact_force(
+        law, p0, p1, p2, damping_ratio, friction, rolling_friction, nx, ny, nz, delta, vrx, vry, vrz, an,
+        wxi - wjx, wyi - wjy, wzi - wjz, m_eff, r_eff, i_eff, dt,
         history[p, 0], history[p, 1], history[p, 2],
     )
     history[p, 0] = hx
     history[p, 1] = hy
     history[p, 2] = hz
-    return True, fx, fy, fz, ny * ftz - nz * fty, nz * ftx - nx * ftz, nx * fty - ny * ftx
+    # torques: a n x F_t on each (j's arm is -a_j n, its force -F_t), and the rolling torque +-M
+    cx = ny * ftz - nz * fty
+    cy = nz * ftx - nx * ftz
+    cz = nx * fty - ny * ftx
+    return (True, fx, fy, fz, arm_i * cx + mx, arm_i * cy + my, arm_i * cz + mz,
+            arm_j * cx - mx, arm_j * cy - my, arm_j * cz - mz)
 
 
 @njit(cache=True)
-def _row_forces(i, pos, vel, omega, radius, mass, row_start, neighbor, history,
-                kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt, force, torque):
+def _row_forces(i, pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history,
+                law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Contacts of particle i with its row of the half list: i's sums are kept in registers and
-    written once; each partner j receives the opposite force and its torque r_j n x F_t."""
-    xi, yi, zi, vxi, vyi, vzi, oxi, oyi, ozi, ri = sphere_state(i, pos, vel, omega, radius)
+    written once; each partner j receives the opposite force and its own torque."""
+    xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri = sphere_state(i, pos, vel, omega, radius)
+    params = (p0, p1, p2, damping_ratio, friction, rolling_friction)
+    inv_i = inv_mass[i]
+    axi = last_force[i, 0] * inv_i
+    ayi = last_force[i, 1] * inv_i
+    azi = last_force[i, 2] * inv_i
     fxi = 0.0
     fyi = 0.0
     fzi = 0.0
@@ -104,9 +141,9 @@ def _row_forces(i, pos, vel, omega, radius, mass, row_start, neighbor, history,
     tzi = 0.0
     for p in range(row_start[i], row_start[i + 1]):
         j = neighbor[p]
-        touching, fx, fy, fz, tx, ty, tz = pair_contact(
-            xi, yi, zi, vxi, vyi, vzi, oxi, oyi, ozi, ri, mass[i], j, p, pos, vel, omega, radius, mass, history,
-            kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt)
+        touching, fx, fy, fz, tx, ty, tz, tjx, tjy, tjz = pair_contact(
+            xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, azi, j, p, pos, vel, omega, radius,
+            inv_mass, last_force, history, law, params, reach, dt)
         if not touching:
             continue
         fxi += fx
@@ -118,23 +155,23 @@ def _row_forces(i, pos, vel, omega, radius, mass, row_start, neighbor, history,
         txi += tx
         tyi += ty
         tzi += tz
-        rj = radius[j]
-        torque[j, 0] += rj * tx
-        torque[j, 1] += rj * ty
-        torque[j, 2] += rj * tz
+        torque[j, 0] += tjx
+        torque[j, 1] += tjy
+        torque[j, 2] += tjz
     force[i, 0] += fxi
     force[i, 1] += fyi
     force[i, 2] += fzi
-    torque[i, 0] += ri * txi
-    torque[i, 1] += ri * tyi
-    torque[i, 2] += ri * tzi
+    torque[i, 0] += txi
+    torque[i, 1] += tyi
+    torque[i, 2] += tzi
 
 
 @njit(parallel=True, cache=True)
-def pair_forces(pos, vel, omega, radius, mass, row_start, neighbor, history, stripes,
-                kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt, force, torque):
+def pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history, stripes,
+                law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Add the contact forces and torques of all pairs in the half list to ``force`` and ``torque``.
 
+    ``law`` and (p0, p1, p2): the contact law and its parameters (:func:`fluidbed.dem.contact.contact_law`).
     Stripes of even index run in parallel first, then the odd ones: a stripe only writes its own
     particles and those of the first column of the next stripe, so threads never collide and the
     summation order is the same for any thread count.
@@ -145,28 +182,32 @@ def pair_forces(pos, vel, omega, radius, mass, row_start, neighbor, history, str
         for s in prange(n_this):
             stripe = 2 * s + colour
             for i in range(stripes[stripe], stripes[stripe + 1]):
-                _row_forces(i, pos, vel, omega, radius, mass, row_start, neighbor, history,
-                            kn, kt, alpha_n, eta_uniform, damping_ratio, friction, dt, force, torque)
+                _row_forces(i, pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history,
+                            law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque)
 
 
 @njit(cache=True, inline="always")
-def wall_contacts(i, pos, vel, omega, radius, mass, box, wall_active, wall_alpha, wall_friction,
-                  kn, kt, damping_ratio, dt, wall_history, force, torque):
+def wall_contacts(i, pos, vel, omega, radius, mass, last_force, box, wall_active, wall_params, wall_friction,
+                  law, damping_ratio, rolling_friction, dt, wall_history, force, torque):
     """Add the contacts of sphere i with the six planes of the box [0, L] to force[i], torque[i].
 
-    Walls 2a (at 0) and 2a+1 (at L[a]) for axis a. A particle touches at most one wall per axis
-    (the box is wider than a particle), so the tangential history is kept per particle and
-    axis, ``wall_history[i, a, :]``. The wall is a body of infinite mass: m_eff = m_i.
+    Walls 2a (at 0) and 2a+1 (at L[a]) for axis a; ``wall_params[w]`` holds (p0, p1, p2) of the law for
+    wall w (its restitution). A particle touches at most one wall per axis (the box is wider than a
+    particle), so the tangential history is kept per particle and axis, ``wall_history[i, a, :]``. The
+    wall is a body of infinite mass and radius: m* = m_i, R* = r_i, I* = I_i; the lever arm is r_i - delta
+    (the contact point on the wall's plane). In contact as for a pair: delta + |v_n| dt / 2 > 0.
     Shared by the CPU loop and the GPU kernel.
     """
     r = radius[i]
     for a in range(3):
         x = pos[i, a]
-        if x - r < 0.0 and wall_active[2 * a]:
+        v = vel[i, a]
+        reach = 0.5 * abs(v) * dt
+        if r - x + reach > 0.0 and wall_active[2 * a]:
             wall = 2 * a
             delta = r - x
             sign = -1.0
-        elif x + r > box[a] and wall_active[2 * a + 1]:
+        elif x + r - box[a] + reach > 0.0 and wall_active[2 * a + 1]:
             wall = 2 * a + 1
             delta = x + r - box[a]
             sign = 1.0
@@ -184,13 +225,17 @@ def wall_contacts(i, pos, vel, omega, radius, mass, box, wall_active, wall_alpha
             ny = sign
         else:
             nz = sign
-        # surface velocity at the contact: v_i + w_i x (r n)
-        vrx = vel[i, 0] + r * (omega[i, 1] * nz - omega[i, 2] * ny)
-        vry = vel[i, 1] + r * (omega[i, 2] * nx - omega[i, 0] * nz)
-        vrz = vel[i, 2] + r * (omega[i, 0] * ny - omega[i, 1] * nx)
-        eta_n = wall_alpha[wall] * math.sqrt(kn * mass[i])
-        fx, fy, fz, ftx, fty, ftz, hx, hy, hz = contact_force(
-            nx, ny, nz, delta, vrx, vry, vrz, eta_n, kn, kt, damping_ratio, wall_friction[wall], dt,
+        arm = r - delta
+        # surface velocity at the contact point: v_i + w_i x (arm n)
+        vrx = vel[i, 0] + arm * (omega[i, 1] * nz - omega[i, 2] * ny)
+        vry = vel[i, 1] + arm * (omega[i, 2] * nx - omega[i, 0] * nz)
+        vrz = vel[i, 2] + arm * (omega[i, 0] * ny - omega[i, 1] * nx)
+        m = mass[i]
+        an = sign * last_force[i, a] / m
+        fx, fy, fz, ftx, fty, ftz, mx, my, mz, hx, hy, hz = contact_force(
+            law, wall_params[wall, 0], wall_params[wall, 1], wall_params[wall, 2], damping_ratio,
+            wall_friction[wall], rolling_friction, nx, ny, nz, delta, vrx, vry, vrz, an,
+            omega[i, 0], omega[i, 1], omega[i, 2], m, r, 0.4 * m * r * r, dt,
             wall_history[i, a, 0], wall_history[i, a, 1], wall_history[i, a, 2],
         )
         wall_history[i, a, 0] = hx
@@ -199,15 +244,26 @@ def wall_contacts(i, pos, vel, omega, radius, mass, box, wall_active, wall_alpha
         force[i, 0] += fx
         force[i, 1] += fy
         force[i, 2] += fz
-        torque[i, 0] += r * (ny * ftz - nz * fty)
-        torque[i, 1] += r * (nz * ftx - nx * ftz)
-        torque[i, 2] += r * (nx * fty - ny * ftx)
+        torque[i, 0] += arm * (ny * ftz - nz * fty) + mx
+        torque[i, 1] += arm * (nz * ftx - nx * ftz) + my
+        torque[i, 2] += arm * (nx * fty - ny * ftx) + mz
 
 
 @njit(parallel=True, cache=True)
-def wall_forces(pos, vel, omega, radius, mass, box, wall_active, wall_alpha, wall_friction,
-                kn, kt, damping_ratio, dt, wall_history, force, torque):
+def wall_forces(pos, vel, omega, radius, mass, last_force, box, wall_active, wall_params, wall_friction,
+                law, damping_ratio, rolling_friction, dt, wall_history, force, torque):
     """Contacts of every sphere with the box walls (see :func:`wall_contacts`)."""
     for i in prange(pos.shape[0]):
-        wall_contacts(i, pos, vel, omega, radius, mass, box, wall_active, wall_alpha, wall_friction,
-                      kn, kt, damping_ratio, dt, wall_history, force, torque)
+        wall_contacts(i, pos, vel, omega, radius, mass, last_force, box, wall_active, wall_params, wall_friction,
+                      law, damping_ratio, rolling_friction, dt, wall_history, force, torque)
+
+
+@njit(cache=True)
+def elastic_load(law, p0, p1, p2, overlap, radius):
+    """Sum of the elastic normal forces F_el(delta_i) of sphere-wall contacts (m* = m_i, R* = r_i) [N];
+    ``overlap[i]`` <= 0 where sphere i does not touch."""
+    total = 0.0
+    for i in range(overlap.shape[0]):
+        if overlap[i] > 0.0:
+            total += contact_law(law, overlap[i], radius[i], 1.0, p0, p1, p2)[0]
+    return total

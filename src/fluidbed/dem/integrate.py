@@ -25,17 +25,21 @@ def kick_one(i, vel, omega, force, torque, inv_mass, inv_inertia, half_dt):
 
 @njit(cache=True, inline="always")
 def kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt, pos_at_build):
-    """Particle i: half kick, then drift x += v dt; returns its squared displacement since the list build [m^2]."""
+    """Particle i: half kick, then drift x += v dt; returns its squared displacement since the list build
+    [m^2] and its squared speed after the kick [m^2/s^2]."""
     a = half_dt * inv_mass[i]
     b = half_dt * inv_inertia[i]
     d_sq = 0.0
+    v_sq = 0.0
     for k in range(3):
         vel[i, k] += a * force[i, k]
         omega[i, k] += b * torque[i, k]
-        pos[i, k] += dt * vel[i, k]
+        v = vel[i, k]
+        pos[i, k] += dt * v
+        v_sq += v * v
         d = pos[i, k] - pos_at_build[i, k]
         d_sq += d * d
-    return d_sq
+    return d_sq, v_sq
 
 
 @njit(parallel=True, cache=True)
@@ -47,12 +51,16 @@ def kick(vel, omega, force, torque, inv_mass, inv_inertia, half_dt):
 
 @njit(parallel=True, cache=True)
 def kick_drift(pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt, pos_at_build):
-    """:func:`kick_drift_one` for every particle; returns the largest squared displacement [m^2]."""
+    """:func:`kick_drift_one` for every particle; returns the largest squared displacement [m^2] and the
+    largest squared speed [m^2/s^2]."""
     max_sq = 0.0
+    max_vsq = 0.0
     for i in prange(pos.shape[0]):
-        max_sq = max(max_sq, kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia,
-                                            half_dt, dt, pos_at_build))
-    return max_sq
+        d_sq, v_sq = kick_drift_one(i, pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, dt,
+                                    pos_at_build)
+        max_sq = max(max_sq, d_sq)
+        max_vsq = max(max_vsq, v_sq)
+    return max_sq, max_vsq
 
 
 @njit(cache=True)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import brentq
 
-from .contact import contact_duration, damping_factor, normal_damping_coefficient
-from .forces import body_forces, pair_forces, wall_forces
+from .contact import (CONTACT_LAWS, ContactLaw, contact_duration, contact_law, hertz_contact_duration,
+                      steps_per_contact)
+from .forces import body_forces, elastic_load, pair_forces, wall_forces
 from .integrate import first_invalid, kick, kick_drift
 from .neighbors import (CellGrid, build_pair_list, carry_history, max_pair_overlap, permute_rows, sort_by_cell,
                         stripe_bounds, worst_pair_overlap)
@@ -39,24 +42,70 @@ class TimeStepError(ValueError):
 
 @dataclass(frozen=True)
 class ContactParameters:
-    """Linear spring-dashpot contact parameters (SI).
+    """Contact parameters (SI): the law (:data:`fluidbed.dem.contact.CONTACT_LAWS`) and its constants.
 
-    ``wall_restitution``, ``wall_friction`` and ``wall_active`` have one entry per wall, in the
-    order of :data:`WALL_NAMES`.
+    The linear law takes ``stiffness`` [N/m] and ``tangential_stiffness_ratio``; Hertz-Mindlin takes
+    ``young_modulus`` [Pa] and ``poisson_ratio`` (walls of the particles' material) and its contact
+    duration at ``impact_velocity`` [m/s]. ``wall_restitution``, ``wall_friction`` and ``wall_active``
+    have one entry per wall, in the order of :data:`WALL_NAMES`; ``rolling_friction`` (mu_r) is that of
+    every contact.
     """
 
+    model: str = "linear"
     stiffness: float = 800.0
     tangential_stiffness_ratio: float = 2.0 / 7.0
+    young_modulus: float | None = None
+    poisson_ratio: float = 0.3
+    impact_velocity: float = 1.0
     restitution: float = 0.9
     friction: float = 0.3
     tangential_damping_ratio: float = 0.5
+    rolling_friction: float = 0.0
     wall_restitution: tuple[float, ...] = (0.9,) * 6
     wall_friction: tuple[float, ...] = (0.3,) * 6
     wall_active: tuple[bool, ...] = (True,) * 6
 
+    def __post_init__(self):
+        if self.model not in CONTACT_LAWS:
+            raise ValueError(f"contact.model: unknown law {self.model!r} (allowed: {', '.join(CONTACT_LAWS)})")
+        if self.model == "hertz_mindlin" and self.young_modulus is None:
+            raise ValueError("contact.young_modulus: the hertz_mindlin law needs Young's modulus [Pa]")
+
+    @property
+    def law(self) -> ContactLaw:
+        return CONTACT_LAWS[self.model]
+
     @property
     def tangential_stiffness(self) -> float:
         return self.stiffness * self.tangential_stiffness_ratio
+
+    def contact_duration(self, mass: float, radius: float, restitution: float | None = None) -> float:
+        """Duration of a head-on contact of two spheres of mass ``mass`` [kg] and radius ``radius`` [m]
+        (m* = m/2, R* = r/2), restitution e by default [s]; Hertz-Mindlin: the elastic duration at
+        ``impact_velocity``."""
+        e = self.restitution if restitution is None else restitution
+        if self.model == "hertz_mindlin":
+            e_star = self.law.parameters(self, e)[0]
+            return hertz_contact_duration(0.5 * mass, 0.5 * radius, e_star, self.impact_velocity)
+        return contact_duration(self.stiffness, 0.5 * mass, e)
+
+    def overlap_under(self, force: float, radius: float) -> float:
+        """Overlap of two spheres of radius ``radius`` [m] pressed together by ``force`` [N] at rest [m]."""
+        p0, p1, p2 = self.law.parameters(self, self.restitution)
+        r_eff = 0.5 * radius
+
+        def excess(delta):
+            return contact_law(self.law.code, delta, r_eff, 1.0, p0, p1, p2)[0] - force
+
+        upper = radius
+        while excess(upper) < 0.0:
+            upper *= 2.0
+        return brentq(excess, 0.0, upper, xtol=1e-15 * radius, rtol=1e-12)
+
+    def steps_per_contact(self, requested: float) -> float:
+        """Steps per contact duration of the default step: ``requested``, or more where the smallest
+        restitution of the particles and the walls needs it (:func:`fluidbed.dem.contact.steps_per_contact`)."""
+        return steps_per_contact(min(self.restitution, *self.wall_restitution), requested)
 
 
 @dataclass
@@ -94,6 +143,7 @@ class DEMSystem:
         self.vel = np.zeros((n, 3))
         self.omega = np.zeros((n, 3))
         self.force = np.zeros((n, 3))
+        self._last_force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
         self.external_force = np.zeros((n, 3))
         self.external_torque = np.zeros((n, 3))
@@ -105,16 +155,14 @@ class DEMSystem:
         self.n_rebuilds = 0
         self.timing = dict.fromkeys(TIMED_PARTS, 0.0)
         c = self.contact
-        self._alpha_n = damping_factor(c.restitution)
-        # all masses equal (a monodisperse bed): one damping coefficient for every pair
-        uniform = n > 0 and bool(np.all(self.mass == self.mass[0]))
-        self._eta_uniform = normal_damping_coefficient(c.stiffness, 0.5 * self.mass[0], c.restitution) if uniform else -1.0
-        self._wall_alpha = np.array([damping_factor(e) for e in c.wall_restitution])
+        self._law = c.law.code
+        self._params = c.law.parameters(c, c.restitution)
+        self._wall_params = np.array([c.law.parameters(c, e) for e in c.wall_restitution], dtype=np.float64)
         self._wall_friction = np.array(c.wall_friction, dtype=np.float64)
         self._wall_active = np.array(c.wall_active, dtype=np.bool_)
         t_c = self.contact_time()
         if self.dt is None:
-            self.dt = t_c / 20.0
+            self.dt = t_c / c.steps_per_contact(20.0)
         elif self.dt > t_c / 5.0:
             raise TimeStepError(
                 f"time.dt: {self.dt:.4g} s is above the stable limit t_c/5 = {t_c / 5:.4g} s "
@@ -129,6 +177,7 @@ class DEMSystem:
         self.pos_at_build = self.pos.copy()
         self._scratch = np.empty((n, 3))  # three columns of the arrays being permuted at a rebuild
         self._row_capacity = 16  # room per row of the list build (grows to the longest row seen)
+        self._reach = self._pair_reach()
         self.rebuild()
         self._compute_forces()
 
@@ -142,9 +191,11 @@ class DEMSystem:
         return CellGrid(self.box, 2.0 * float(self.radius.max(initial=0.0)) + self.skin)
 
     def contact_time(self) -> float:
-        """Contact duration t_c of the smallest particle pair [s] (m_eff = m_min / 2)."""
-        m_min = float(self.mass.min()) if self.n else 1.0
-        return contact_duration(self.contact.stiffness, 0.5 * m_min, self.contact.restitution)
+        """Contact duration t_c of the lightest particle with one like it [s]."""
+        if not self.n:
+            return self.contact.contact_duration(1.0, 1.0)
+        lightest = int(np.argmin(self.mass))
+        return self.contact.contact_duration(float(self.mass[lightest]), float(self.radius[lightest]))
 
     def kinetic_energy(self) -> float:
         """Translational plus rotational kinetic energy [J]."""
@@ -162,9 +213,10 @@ class DEMSystem:
     _PER_PARTICLE = ("pos", "vel", "omega", "radius", "density", "mass", "inv_mass", "inv_inertia",
                      "external_force", "external_torque", "wall_history", "ids", "pos_at_build", "force",
                      "torque")
-    _RECOMPUTED = ("pos_at_build", "force", "torque")
+    _RECOMPUTED = ("pos_at_build", "torque")
     """Per-particle arrays a rebuild inside :meth:`step` need not permute: the positions at the build are
-    the positions, and the forces are computed again before they are used."""
+    the positions, and the torques are computed again before they are used (the forces are not: the
+    contact law reads the last step's, :meth:`_compute_forces`)."""
 
     def rebuild(self) -> None:
         """Sort particles by cell, rebuild the half pair list and carry the contact history over."""
@@ -202,6 +254,10 @@ class DEMSystem:
         else:
             rows[:] = rows[perm]
 
+    def _pair_reach(self) -> float:
+        """v_max dt: a bound on |v_n| dt / 2 of every pair, farther than which a pair is not in contact [m]."""
+        return float(np.sqrt(np.max(np.sum(self.vel**2, axis=1), initial=0.0))) * self.dt
+
     def invalid_particle(self) -> tuple[int, str] | None:
         """(row, what) of the first particle with a non-finite position or velocity ("non-finite") or
         outside the box ("outside"); None when all are valid."""
@@ -225,17 +281,18 @@ class DEMSystem:
         return int(i), int(j), float(frac)
 
     def wall_normal_load(self, wall: int) -> float:
-        """Elastic normal force of wall ``wall`` (index in :data:`WALL_NAMES`) on the particles [N]:
-        k_n * sum of the overlaps delta_i = r_i - x_i (or x_i + r_i - L) of the spheres touching it.
+        """Elastic normal force of wall ``wall`` (index in :data:`WALL_NAMES`) on the particles [N]: the
+        law's F_el(delta_i) summed over the spheres touching it, delta_i = r_i - x_i (or x_i + r_i - L).
 
-        The dashpot part -eta_n v_n is left out: its time integral over a contact is eta_n times the
-        change of the overlap, so over a long time it averages to zero and the time mean of this is
-        that of the whole normal force (physics.md section 1). At rest it is the whole force.
+        The dashpot part is left out: its time integral over a contact is the integral of eta_n over the
+        change of the overlap, zero over a whole contact, so over a long time the time mean of this is
+        that of the whole normal force (docs/physics.md section 1). At rest it is the whole force.
         """
         axis = wall // 2
         x = self.pos[:, axis]
         overlap = self.radius - x if wall % 2 == 0 else x + self.radius - self.box[axis]
-        return float(self.contact.stiffness * np.sum(np.maximum(overlap, 0.0)))
+        p0, p1, p2 = self._wall_params[wall]
+        return float(elastic_load(self._law, p0, p1, p2, overlap, self.radius))
 
     def attach(self, name: str, array: np.ndarray) -> np.ndarray:
         """Register a per-particle array (first axis N) that is permuted with the particles at each rebuild."""
@@ -246,16 +303,21 @@ class DEMSystem:
 
     # ------------------------------------------------------------------ time stepping
     def _compute_forces(self) -> None:
+        """The forces and torques at the current positions; the last step's forces, which the contact law
+        needs (:mod:`fluidbed.dem.contact`), are kept in a second buffer that the two swap with."""
         c = self.contact
         clock = wallclock.perf_counter()
+        last = self.force
+        self.force, self._last_force = self._last_force, last
         body_forces(self.mass, self.gravity, self.external_force, self.external_torque, self.force, self.torque)
-        pair_forces(self.pos, self.vel, self.omega, self.radius, self.mass, self.row_start, self.neighbor,
-                    self.history, self.stripes, c.stiffness, c.tangential_stiffness, self._alpha_n,
-                    self._eta_uniform, c.tangential_damping_ratio, c.friction, self.dt, self.force, self.torque)
+        p0, p1, p2 = self._params
+        pair_forces(self.pos, self.vel, self.omega, self.radius, self.inv_mass, self.row_start, self.neighbor,
+                    last, self.history, self.stripes, self._law, p0, p1, p2, c.tangential_damping_ratio, c.friction,
+                    c.rolling_friction, self._reach, self.dt, self.force, self.torque)
         clock = self._tick("pairs", clock)
-        wall_forces(self.pos, self.vel, self.omega, self.radius, self.mass, self.box, self._wall_active,
-                    self._wall_alpha, self._wall_friction, c.stiffness, c.tangential_stiffness,
-                    c.tangential_damping_ratio, self.dt, self.wall_history, self.force, self.torque)
+        wall_forces(self.pos, self.vel, self.omega, self.radius, self.mass, last, self.box, self._wall_active,
+                    self._wall_params, self._wall_friction, self._law, c.tangential_damping_ratio,
+                    c.rolling_friction, self.dt, self.wall_history, self.force, self.torque)
         self._tick("walls", clock)
 
     def _tick(self, part: str, since: float) -> float:
@@ -269,8 +331,9 @@ class DEMSystem:
         half = 0.5 * self.dt
         for _ in range(n_steps):
             clock = wallclock.perf_counter()
-            moved_sq = kick_drift(self.pos, self.vel, self.omega, self.force, self.torque, self.inv_mass,
-                                  self.inv_inertia, half, self.dt, self.pos_at_build)
+            moved_sq, speed_sq = kick_drift(self.pos, self.vel, self.omega, self.force, self.torque, self.inv_mass,
+                                            self.inv_inertia, half, self.dt, self.pos_at_build)
+            self._reach = math.sqrt(speed_sq) * self.dt
             clock = self._tick("integrate", clock)
             if moved_sq > (0.5 * self._list_skin) ** 2:  # a pair may have come within reach unlisted
                 self._rebuild(permute_all=False)
@@ -306,6 +369,6 @@ class DEMSystem:
 
     def bytes_per_particle(self) -> float:
         """Memory held by the engine's arrays per particle [B]."""
-        total = sum(getattr(self, k).nbytes for k in self._STATE) + self._scratch.nbytes
+        total = sum(getattr(self, k).nbytes for k in self._STATE) + self._scratch.nbytes + self._last_force.nbytes
         return total / max(self.n, 1)
 
