@@ -79,7 +79,10 @@ WRONG_TYPES = [
     ("particles", "count", 300.5, "particles.count = 300.5: not an integer (allowed: an integer >= 1"),
     ("particles", "count", "300", "particles.count = '300': not an integer"),
     ("gas", "enabled", 1, "gas.enabled = 1: not true or false"),
-    ("gas", "drag", "ergun", "gas.drag = 'ergun': not allowed (allowed: one of 'gidaspow', 'di_felice', 'beetstra')"),
+    ("gas", "drag", "ergun", "gas.drag = 'ergun': not a drag law (allowed: one of 'gidaspow', 'di_felice', "
+                             "'beetstra', 'koch_hill', 'syamlal_obrien')"),
+    ("gas", "drag", "Koch_Hil", "gas.drag = 'Koch_Hil': not a drag law; did you mean 'koch_hill'? (allowed: one of"),
+    ("gas", "drag", 3, "gas.drag = 3: not a string"),
     ("gas", "jets", 3, "gas.jets = 3: not a list (allowed: a list of tables)"),
     ("domain", "lx", {"value": 1}, "domain.lx = a table: not a number"),
 ]
@@ -90,6 +93,15 @@ def test_wrong_types(table, key, value, start):
     message = error_of(base(**{table: {key: value}}))
     assert "\n" not in message
     assert message.startswith(start), message
+
+
+def test_every_registered_drag_law_is_a_valid_gas_drag():
+    """gas.drag takes the registry's names: a law added to DRAG_LAW_REGISTRY needs no change here."""
+    from fluidbed.gas.drag import DRAG_LAW_REGISTRY
+
+    for law in DRAG_LAW_REGISTRY:
+        assert case_from_dict(base(gas={"drag": law.name})).gas.drag == law.name
+    assert Case.model_fields["gas"].default.drag == "gidaspow"
 
 
 def test_a_table_given_a_value():

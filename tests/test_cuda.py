@@ -4,6 +4,7 @@ Without a GPU these run the GPU kernels in numba's CUDA simulator (each GPU thre
 thread: slow, so the beds are tiny); with a GPU the same tests run on it, plus a longer one.
 """
 
+import math
 import os
 import subprocess
 import sys
@@ -166,6 +167,42 @@ def test_coupled_gpu_run_matches_cpu():
     assert scale_ > 0.0
     assert np.abs(sum(balance.values())).max() < 1e-9 * scale_
     assert b.pressure_drop() == pytest.approx(a.pressure_drop(), rel=1e-10)
+
+
+def test_every_drag_law_gives_the_same_coefficients_on_both_engines():
+    """The per-particle drag coefficients of every registered law: the GPU kernel, the CPU loop and
+    the scalar law, c_i = beta/(1 - eps) V_p, at void fractions from 0.4 to 1 and slips from 0 up."""
+    from fluidbed.coupling import CpuParticles
+    from fluidbed.cuda.coupling import CudaParticles
+    from fluidbed.gas.drag import DRAG_LAWS, drag_coefficient_per_volume
+    from fluidbed.gas.grid import Grid2D
+
+    cpu, gpu = _pair()
+    grid = Grid2D(4, 4, BOX[0], BOX[2], BOX[1])
+    rng = np.random.default_rng(3)
+    eps = np.concatenate([[1.0, 0.4], rng.uniform(0.4, 1.0, cpu.n - 2)])
+    u_p = rng.normal(0.0, 1.0, (cpu.n, 2))
+    u_p[0] = cpu.vel[0, [0, 2]]  # particle 0 without slip but for its y velocity
+    a, b = CpuParticles(cpu, grid), CudaParticles(gpu, grid)
+    e_a, u_a, out_a = (a.array(n, s) for n, s in (("eps", (cpu.n,)), ("u", (cpu.n, 2)), ("c", (cpu.n,))))
+    e_b, u_b, out_b = (b.array(n, s) for n, s in (("eps", (cpu.n,)), ("u", (cpu.n, 2)), ("c", (cpu.n,))))
+    for engine, e, u in ((a, e_a, u_a), (b, e_b, u_b)):
+        order = engine.dem.ids
+        engine.set(e, eps[order])
+        engine.set(u, u_p[order])
+    factor = 0.5  # d_drag / d
+    for law, code in DRAG_LAWS.items():
+        a.drag_coefficients(code, e_a, u_a, factor, 1.2, 1.8e-5, out_a)
+        b.drag_coefficients(code, e_b, u_b, factor, 1.2, 1.8e-5, out_b)
+        c_cpu, c_gpu = cpu.by_id(np.array(out_a)), gpu.by_id(b.to_host(out_b))
+        np.testing.assert_allclose(c_gpu, c_cpu, rtol=1e-12, atol=0, err_msg=law)
+        radius, vel = cpu.by_id(cpu.radius), cpu.by_id(cpu.vel)
+        for i in range(cpu.n):
+            slip = math.hypot(u_p[i, 0] - vel[i, 0], vel[i, 1], u_p[i, 1] - vel[i, 2])
+            volume = 4.0 / 3.0 * math.pi * radius[i] ** 3
+            d_drag = 2.0 * radius[i] * factor
+            scalar = drag_coefficient_per_volume(code, eps[i], slip, d_drag, 1.2, 1.8e-5) * volume
+            assert c_cpu[i] == pytest.approx(scalar, rel=1e-12), law
 
 
 def test_cuda_unavailable_is_explained(monkeypatch):

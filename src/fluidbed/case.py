@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 __all__ = [
     "Case",
@@ -144,11 +144,24 @@ class Gas(_Table):
     jets: list[Jet] = Field(default_factory=list)
     nx: int = Field(15, ge=1, le=2000, description="gas cells across the width")
     nz: int = Field(45, ge=2, le=4000, description="gas cells over the height")
-    drag: Literal["gidaspow", "di_felice", "beetstra"] = "gidaspow"
+    drag: str = Field("gidaspow", description="gas-particle drag law, a name of fluidbed.gas.drag.DRAG_LAW_REGISTRY "
+                                              "(fluidbed cases lists them)")
     side_walls: Literal["no-slip", "free-slip"] = "no-slip"
     wall_friction: bool = Field(False, description="Hele-Shaw friction of the front/back walls, 12 mu u / ly^2")
     eps_min: float = Field(0.3, gt=0.0, lt=1.0, description="lower bound on the void fraction [-]")
     coupling_interval: int = Field(0, ge=0, le=10**6, description="DEM steps per gas step; 0 = chosen from the CFL")
+
+    @field_validator("drag")
+    @classmethod
+    def _known_drag_law(cls, name: str) -> str:
+        from .gas.drag import DRAG_LAWS  # the registry (imports numba): loaded when a case is first validated
+
+        if name not in DRAG_LAWS:
+            near = _nearest(name, list(DRAG_LAWS))
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ValueError(f"gas.drag = {_value(name)}: not a drag law{hint} "
+                             f"(allowed: one of {', '.join(map(repr, DRAG_LAWS))})")
+        return name
 
 
 class Time(_Table):

@@ -151,11 +151,16 @@ def cmd_run(args) -> int:
 
 
 def cmd_cases(args) -> int:
-    from .case import DEFAULT_CASE, embedded_cases
+    from .case import DEFAULT_CASE, Gas, embedded_cases
+    from .gas.drag import DRAG_LAW_REGISTRY
 
     for name, description in embedded_cases().items():
         mark = " (default)" if name == DEFAULT_CASE else ""
         print(f"{name}{mark}: {description}")
+    print("\ndrag laws ([gas] drag = NAME):")
+    for law in DRAG_LAW_REGISTRY:
+        mark = " (default)" if law.name == Gas.model_fields["drag"].default else ""
+        print(f"  {law.name}{mark}: {law.description}\n      {law.reference}")
     return EXIT_OK
 
 
@@ -348,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures at the end")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("cases", help="list the embedded cases")
+    p = sub.add_parser("cases", help="list the embedded cases and the drag laws")
     p.set_defaults(func=cmd_cases)
 
     p = sub.add_parser("scale", help="real against virtual bed under the similarity law")

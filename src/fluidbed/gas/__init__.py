@@ -1,7 +1,9 @@
 """Gas phase: staggered grid, drag laws, particle-grid mapping, volume-averaged solver."""
 
 from .drag import (
+    DRAG_LAW_REGISTRY,
     DRAG_LAWS,
+    DragLaw,
     beta,
     beta_beetstra,
     beta_di_felice,
@@ -22,7 +24,9 @@ from .void_fraction import (
 )
 
 __all__ = [
+    "DRAG_LAW_REGISTRY",
     "DRAG_LAWS",
+    "DragLaw",
     "GasSolver",
     "GasSolverDivergence",
     "Grid2D",

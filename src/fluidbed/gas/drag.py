@@ -1,4 +1,4 @@
-"""Gas-particle drag laws (SI units).
+"""Gas-particle drag laws (SI units) and their registry.
 
 Every law gives the momentum-exchange coefficient beta [kg/(m^3 s)]: the drag
 per unit volume of mixture is beta (u - v), and the drag on one particle is
@@ -8,22 +8,33 @@ per unit volume of mixture is beta (u - v), and the drag on one particle is
 
 with the pressure-gradient force -V_p grad p added separately. Arguments are
 plain floats: eps void fraction [-], slip = |u - v| [m/s], d particle diameter
-[m], rho_f gas density [kg/m^3], mu gas viscosity [Pa s].
+[m], rho_f gas density [kg/m^3], mu gas viscosity [Pa s]. Re = eps rho_f |u - v| d / mu
+unless a law says otherwise.
 
-The kernels call `drag_coefficient_per_volume` = beta / (1 - eps)
-[kg/(m^3 s)], which every law evaluates without dividing by (1 - eps) or by
-the slip, so it is finite at eps = 1 (an isolated particle) and at zero slip.
+A law is one scalar ``@njit(cache=True)`` function of (eps, slip, d, rho_f, mu) that
+returns beta / (1 - eps) [kg/(m^3 s)] without dividing by (1 - eps) or by the slip, so
+that it is finite at eps = 1 (an isolated particle) and at zero slip, plus one
+:class:`DragLaw` entry in DRAG_LAW_REGISTRY. Everything else comes from the registry: the
+integer codes the kernels take (a law's position), DRAG_LAWS, :func:`drag_law_code`, the
+dispatcher below, the names the case schema accepts for ``gas.drag`` and the list
+``fluidbed cases`` prints.
 
-A new law is one `_coef_*` function, one entry in DRAG_LAWS and one branch in
-`drag_coefficient_per_volume`. Kernels take the integer code (cache-safe).
+The kernels call :func:`drag_coefficient_per_volume` (law code, eps, slip, d, rho_f, mu)
+inside the numba CPU loops and, compiled from the same source, on the GPU; it must inline
+there, so it is an if-chain on the code with one branch per law. The chain is generated
+from the registry when this module is imported (:func:`_generated_dispatcher`), not written
+out, and costs what a written one costs. numba caches a function by its own source file
+only: after this file changes, the cached kernels that inline the dispatcher
+(fluidbed/coupling.py) keep the old chain until their own file changes or numba's cache
+files (__pycache__/*.nbi, *.nbc) are removed.
 """
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 from numba import njit
 from scipy.optimize import brentq
-
-DRAG_LAWS = {"gidaspow": 0, "di_felice": 1, "beetstra": 2}
 
 
 @njit(cache=True)
@@ -88,18 +99,153 @@ def _coef_beetstra(eps, slip, d, rho_f, mu):
 
 
 @njit(cache=True)
-def drag_coefficient_per_volume(law_code, eps, slip, d, rho_f, mu):
-    """beta/(1-eps) [kg/(m^3 s)] for the law with integer code `law_code` (see DRAG_LAWS).
+def _coef_koch_hill(eps, slip, d, rho_f, mu):
+    """beta/(1-eps) of Hill, Koch & Ladd (2001), in the form of Benyahia, Syamlal & O'Brien (2006).
 
-    The drag on one particle is this times (u - v) V_p; finite at eps = 1 and slip = 0.
+    Hill, Koch & Ladd, J. Fluid Mech. 448, 213-241 and 243-278 (lattice-Boltzmann drag of random
+    arrays); Benyahia, Syamlal & O'Brien, Powder Technol. 162, 166-174 (the fits over all Re and
+    phi, MFiX's KOCH_HILL). With phi = 1 - eps and HKL's Reynolds number Re = eps rho_f |u-v| d / (2 mu)
+    (particle radius and superficial slip: half fluidbed's Re),
+
+        beta = 18 mu eps^2 phi F / d^2,   so   beta/(1-eps) = 18 mu eps^2 F / d^2,
+        F = F_0 + F_1 Re^2  for Re <= Re_T2,   F = F_2 + F_3 Re  above,
+        Re_T2 = (F_3 + sqrt(F_3^2 - 4 F_1 (F_0 - F_2))) / (2 F_1)   (where the two pieces meet),
+        w = exp(-10 (0.4 - phi) / phi),
+        F_0 = (1-w) (1 + 3 sqrt(phi/2) + 135/64 phi ln phi + 17.14 phi)
+                    / (1 + 0.681 phi - 8.48 phi^2 + 8.16 phi^3) + w 10 phi / eps^3   (phi < 0.4),
+        F_2 = (1-w) (1 + 3 sqrt(phi/2) + 135/64 phi ln phi + 17.89 phi)
+                    / (1 + 0.681 phi - 11.03 phi^2 + 15.41 phi^3) + w 10 phi / eps^3  (phi < 0.4),
+        F_0 = F_2 = 10 phi / eps^3 (Carman-Kozeny)  for phi >= 0.4,
+        F_1 = sqrt(2/phi) / 40  (phi <= 0.1),   0.11 + 5.1e-4 exp(11.6 phi)  (phi > 0.1),
+        F_3 = 0.9351 phi + 0.03667  (phi < 0.0953),   0.0673 + 0.212 phi + 0.0232 / eps^5  above.
+
+    Continuous in Re (Re_T2 is where the pieces meet) and at phi = 0.4 (w = 1 there); the published
+    fits jump at phi = 0.1 (F_1: sqrt(20)/40 = 0.111803 against 0.111627) and at phi = 0.0953 (F_3,
+    by 2e-5 of itself). Dilute limit: the fits are for phi > 0.01; Benyahia et al. and MFiX switch below it
+    to F = 1 + 3/8 Re up to Re_T1 = (F_2 - 1)/(3/8 - F_3), which jumps at Re -> 0 from F_0(0.01) = 1.279
+    to 1. fluidbed keeps the phi > 0.01 pieces down to phi -> 0 instead: F_0, F_2 -> 1 and Re_T2 -> 0
+    (F_1 grows as phi^-1/2), so F -> 1 + 0.03667 Re continuously, which is also where that dilute branch
+    ends at phi = 0 (Re_T1 -> 0); eps = 1 takes this limit. An isolated sphere then feels
+    3 pi mu d |u-v| (1 + 0.0183 Re_p), Re_p = rho_f |u-v| d / mu: Stokes at Re_p -> 0, but 38 % below
+    Schiller-Naumann at Re_p = 100.
     """
-    if law_code == 0:
-        return _coef_gidaspow(eps, slip, d, rho_f, mu)
-    if law_code == 1:
-        return _coef_di_felice(eps, slip, d, rho_f, mu)
-    if law_code == 2:
-        return _coef_beetstra(eps, slip, d, rho_f, mu)
-    raise ValueError("unknown drag law code")
+    phi = 1.0 - eps
+    re = 0.5 * eps * rho_f * slip * d / mu
+    if phi < 0.0953:
+        f3 = 0.9351 * phi + 0.03667
+    else:
+        f3 = 0.0673 + 0.212 * phi + 0.0232 / eps**5
+    if phi <= 0.0:
+        return 18.0 * mu * (1.0 + f3 * re) / (d * d)
+    if phi < 0.4:
+        w = math.exp(-10.0 * (0.4 - phi) / phi)
+        dilute = 1.0 + 3.0 * math.sqrt(0.5 * phi) + 135.0 / 64.0 * phi * math.log(phi)
+        dense = w * 10.0 * phi / eps**3
+        f0 = (1.0 - w) * (dilute + 17.14 * phi) / (1.0 + 0.681 * phi - 8.48 * phi**2 + 8.16 * phi**3) + dense
+        f2 = (1.0 - w) * (dilute + 17.89 * phi) / (1.0 + 0.681 * phi - 11.03 * phi**2 + 15.41 * phi**3) + dense
+    else:
+        f0 = f2 = 10.0 * phi / eps**3
+    if phi <= 0.1:
+        f1 = math.sqrt(2.0 / phi) / 40.0
+    else:
+        f1 = 0.11 + 5.1e-4 * math.exp(11.6 * phi)
+    re_t2 = (f3 + math.sqrt(f3 * f3 - 4.0 * f1 * (f0 - f2))) / (2.0 * f1)
+    if re <= re_t2:
+        f = f0 + f1 * re * re
+    else:
+        f = f2 + f3 * re
+    return 18.0 * mu * eps * eps * f / (d * d)
+
+
+@njit(cache=True)
+def _coef_syamlal_obrien(eps, slip, d, rho_f, mu):
+    """beta/(1-eps) of Syamlal & O'Brien (1987, 1989), as in the MFiX theory guide (Syamlal et al. 1993).
+
+    The single-sphere drag of Dallavalle (1948), C_D(x) = (0.63 + 4.8/sqrt(x))^2, evaluated at
+    Re_s / V_r and corrected by the ratio V_r of a suspension's terminal velocity to a single
+    particle's, from the Richardson-Zaki fit of Garside & Al-Dibouni (1977):
+
+        beta = 3/4 eps (1 - eps) rho_f |u-v| C_D(Re_s / V_r) / (V_r^2 d),
+        Re_s = rho_f |u-v| d / mu   (the law's own: without eps, fluidbed's Re over eps),
+        V_r = (A - 0.06 Re_s + sqrt((0.06 Re_s)^2 + 0.12 Re_s (2 B - A) + A^2)) / 2,
+        A = eps^4.14,   B = 0.8 eps^1.28 (eps <= 0.85),   B = eps^2.65 (eps > 0.85),
+
+    so beta/(1-eps) = 0.75 mu eps (0.63 sqrt(Re_s/V_r) + 4.8)^2 / (V_r d^2). V_r goes from A at
+    Re_s -> 0 (beta/(1-eps) -> 17.28 mu eps^-3.14 / d^2) to B at high Re_s; at eps = 1, A = B = V_r = 1:
+    Dallavalle's single sphere, 0.96 of Stokes at Re_s -> 0 (4.8^2 = 23.04 against 24). The switch of B at
+    eps = 0.85 is discontinuous by construction (0.8 * 0.85^1.28 = 0.649750 against 0.85^2.65 = 0.650070;
+    continuity would need the exponent 1.28 + ln 0.8 / ln 0.85 = 2.653): beta is continuous there at
+    Re_s -> 0 and drops by up to 0.1 % at high Re_s (beta ~ 1/V_r^2 there).
+    """
+    re = rho_f * slip * d / mu
+    a = eps**4.14
+    if eps <= 0.85:
+        b = 0.8 * eps**1.28
+    else:
+        b = eps**2.65
+    x = 0.06 * re
+    v_r = 0.5 * (a - x + math.sqrt(x * x + 2.0 * x * (2.0 * b - a) + a * a))
+    return 0.75 * mu * eps * (0.63 * math.sqrt(re / v_r) + 4.8) ** 2 / (v_r * d * d)
+
+
+@dataclass(frozen=True)
+class DragLaw:
+    """One entry of DRAG_LAW_REGISTRY.
+
+    name: the value of ``gas.drag`` in a case file; coefficient: the law's scalar ``@njit``
+    function beta/(1-eps)(eps, slip, d, rho_f, mu) [kg/(m^3 s)], defined in this module;
+    reference: where the law is published; description: one line on what it is.
+    """
+
+    name: str
+    coefficient: Any
+    reference: str
+    description: str
+
+
+DRAG_LAW_REGISTRY: tuple[DragLaw, ...] = (
+    DragLaw("gidaspow", _coef_gidaspow, "Gidaspow (1994); Ergun (1952); Wen & Yu (1966)",
+            "Ergun for eps <= 0.8, Wen-Yu above (the paper's law; discontinuous at eps = 0.8)"),
+    DragLaw("di_felice", _coef_di_felice, "Di Felice (1994), Int. J. Multiphase Flow 20, 153-159",
+            "Dallavalle's single sphere times the voidage function eps^-chi(Re)"),
+    DragLaw("beetstra", _coef_beetstra, "Beetstra, van der Hoef & Kuipers (2007), AIChE J. 53, 489-501",
+            "lattice-Boltzmann fit for monodisperse arrays, 0 < Re < 1000"),
+    DragLaw("koch_hill", _coef_koch_hill,
+            "Hill, Koch & Ladd (2001), J. Fluid Mech. 448; Benyahia, Syamlal & O'Brien (2006), Powder Technol. 162",
+            "lattice-Boltzmann fits of random arrays, low- and moderate-Re pieces joined where they meet"),
+    DragLaw("syamlal_obrien", _coef_syamlal_obrien,
+            "Syamlal & O'Brien (1987, 1989); Garside & Al-Dibouni (1977)",
+            "Dallavalle's single sphere at the suspension's terminal-velocity ratio V_r(eps, Re)"),
+)
+"""The drag laws; a law's integer code (what the kernels take) is its position."""
+
+DRAG_LAWS: dict[str, int] = {law.name: code for code, law in enumerate(DRAG_LAW_REGISTRY)}
+"""Drag law name -> integer code."""
+
+
+def _generated_dispatcher(laws):
+    """The Python function drag_coefficient_per_volume: ``if law_code == i: return <law i>(...)``
+    for every law of ``laws``, then an error. Compiled under this file's name so that numba can
+    cache it (numba caches a function under its source file); each law's function must be a
+    global of this module."""
+    lines = ["def drag_coefficient_per_volume(law_code, eps, slip, d, rho_f, mu):",
+             '    """beta/(1-eps) [kg/(m^3 s)] for the law with integer code `law_code` (see DRAG_LAWS).',
+             "",
+             "    The drag on one particle is this times (u - v) V_p; finite at eps = 1 and slip = 0.",
+             "    Generated from DRAG_LAW_REGISTRY (_generated_dispatcher).",
+             '    """']
+    for code, law in enumerate(laws):
+        name = law.coefficient.__name__
+        if globals().get(name) is not law.coefficient:
+            raise ValueError(f"drag law {law.name!r}: its function {name} is not a global of {__name__}")
+        lines += [f"    if law_code == {code}:", f"        return {name}(eps, slip, d, rho_f, mu)"]
+    lines.append('    raise ValueError("unknown drag law code")')
+    namespace = {}
+    exec(compile("\n".join(lines) + "\n", __file__, "exec"), globals(), namespace)
+    return namespace["drag_coefficient_per_volume"]
+
+
+drag_coefficient_per_volume = njit(cache=True)(_generated_dispatcher(DRAG_LAW_REGISTRY))
 
 
 @njit(cache=True)
@@ -138,7 +284,7 @@ def drag_law_code(law) -> int:
         try:
             return DRAG_LAWS[law]
         except KeyError:
-            raise ValueError(f"unknown drag law {law!r}; known: {sorted(DRAG_LAWS)}") from None
+            raise ValueError(f"unknown drag law {law!r}; known: {', '.join(DRAG_LAWS)}") from None
     if int(law) not in DRAG_LAWS.values():
         raise ValueError(f"unknown drag law code {law!r}; known: {DRAG_LAWS}")
     return int(law)
