@@ -176,13 +176,14 @@ def test_end_to_end_in_a_subprocess(tmp_path, tables, words):
     assert not (tmp_path / "run").exists()
 
 
-def test_cases_lists_the_embedded_cases_and_the_drag_laws(capsys):
+def test_cases_lists_the_embedded_cases_and_the_laws(capsys):
+    from fluidbed.dem.contact import CONTACT_LAWS
     from fluidbed.gas.drag import DRAG_LAW_REGISTRY
 
     rc, out, _ = cli(capsys, "cases")
     assert rc == 0 and "tsuji_small (default):" in out
-    assert "  gidaspow (default): " in out
-    for law in DRAG_LAW_REGISTRY:
+    assert "  gidaspow (default): " in out and "  linear (default): " in out
+    for law in (*DRAG_LAW_REGISTRY, *CONTACT_LAWS.values()):
         assert f"  {law.name}" in out and law.reference in out
 
 

@@ -151,7 +151,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_cases(args) -> int:
-    from .case import DEFAULT_CASE, Gas, embedded_cases
+    from .case import DEFAULT_CASE, Contact, Gas, embedded_cases
+    from .dem.contact import CONTACT_LAWS
     from .gas.drag import DRAG_LAW_REGISTRY
 
     for name, description in embedded_cases().items():
@@ -160,6 +161,10 @@ def cmd_cases(args) -> int:
     print("\ndrag laws ([gas] drag = NAME):")
     for law in DRAG_LAW_REGISTRY:
         mark = " (default)" if law.name == Gas.model_fields["drag"].default else ""
+        print(f"  {law.name}{mark}: {law.description}\n      {law.reference}")
+    print("\ncontact laws ([contact] model = NAME; rolling resistance for either: [contact] rolling_friction):")
+    for law in CONTACT_LAWS.values():
+        mark = " (default)" if law.name == Contact.model_fields["model"].default else ""
         print(f"  {law.name}{mark}: {law.description}\n      {law.reference}")
     return EXIT_OK
 
@@ -353,7 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures at the end")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("cases", help="list the embedded cases and the drag laws")
+    p = sub.add_parser("cases", help="list the embedded cases, the drag laws and the contact laws")
     p.set_defaults(func=cmd_cases)
 
     p = sub.add_parser("scale", help="real against virtual bed under the similarity law")
