@@ -261,7 +261,7 @@ def limit_warnings(cell_over_d: float, depth_over_d: float, overlap_over_d: floa
     if depth_over_d < DEPTH_MIN_DIAMETERS:
         out.append(f"bed depth / d = {depth_over_d:.3g} < {DEPTH_MIN_DIAMETERS:g}: the front and back walls order the packing")
     if overlap_over_d > OVERLAP_MAX_FRACTION:
-        out.append(f"overlap / d = {overlap_over_d:.3g} > {OVERLAP_MAX_FRACTION:g} at the bottom of the static bed: the spring is too soft")
+        out.append(f"overlap / d = {overlap_over_d:.3g} > {OVERLAP_MAX_FRACTION:g} at the bottom of the static bed: the contact is too soft")
     if dt_over_tc is not None and dt_over_tc > DT_MAX_FRACTION:
         out.append(f"time step / contact duration = {dt_over_tc:.3g} > {DT_MAX_FRACTION:g}: contacts are under-resolved")
     if gas_inertia is not None and gas_inertia > GAS_INERTIA_MAX_FRACTION:
