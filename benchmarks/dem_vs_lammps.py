@@ -3,7 +3,7 @@
 
 In one invocation, on one machine, this script
 
-  (a) times LAMMPS on the settled slab bed of /work/shared/bench/lammps (``timed.in``) with 2 MPI ranks and
+  (a) times LAMMPS on the settled slab bed of benchmarks/lammps/ (``timed.in``) with 2 MPI ranks and
       ``OMP_NUM_THREADS=1`` (settling the bed first with ``settle.in`` if the restart file is missing), and
       computes particle-steps/s = N * S / X from the log line
       "Loop time of X on P procs for S steps with N atoms";
@@ -36,11 +36,11 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_INPUTS = Path("/work/shared/bench/lammps")
+DEFAULT_INPUTS = Path(__file__).parent / "lammps"
 DEFAULT_LAMMPS_DIR = Path("/tmp/lmpbench")
 DEFAULT_LMP_VENV = Path("/tmp/lmp")
 
-# nlay -> N from the README of the shared benchmark (LAMMPS's lattice fill of the 1.0 x 0.037 x H slab)
+# nlay -> N as measured for the benchmark inputs (LAMMPS's lattice fill of the 1.0 x 0.037 x H slab)
 SIZES = {
     "100k": {"nlay": 70, "n": 100_450, "restart": "bed100k.restart"},
     "300k": {"nlay": 209, "n": 299_915, "restart": "bed300k.restart"},
@@ -426,7 +426,7 @@ def main(argv=None) -> int:
     ap.add_argument("--np", type=int, nargs="+", default=[2],
                     help="LAMMPS MPI ranks; several values time each, the ratio uses the first (default 2)")
     ap.add_argument("--inputs", type=Path, default=DEFAULT_INPUTS,
-                    help="folder with settle.in and timed.in (default /work/shared/bench/lammps)")
+                    help="folder with settle.in and timed.in (default benchmarks/lammps)")
     ap.add_argument("--lmp", default=None, help="LAMMPS executable (default /tmp/lmp/bin/lmp, then PATH)")
     ap.add_argument("--mpirun", default=None, help="mpirun (default the one next to lmp, then PATH)")
     ap.add_argument("--fluidbed", default=None,

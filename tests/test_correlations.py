@@ -38,7 +38,7 @@ def test_particle_reynolds():
 
 
 def test_wen_yu_umf_of_the_paper_glass():
-    # physics.md: 0.0709 m/s
+    # the paper's bed: 0.0709 m/s
     assert c.umf_wen_yu(D, RHO_P, RHO_F, MU) == pytest.approx(0.0709, rel=2e-3)
 
 

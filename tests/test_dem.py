@@ -1,4 +1,4 @@
-"""DEM engine against analytic answers (physics.md section 1)."""
+"""DEM engine against analytic answers (docs/physics.md §1)."""
 
 import math
 

@@ -275,7 +275,7 @@ def test_cost_and_load_ratio(paper_nominal):
 
 def test_geometry_ratios_of_the_paper_bed(paper):
     q = report(scale(paper, 16))["quantities"]
-    assert q["depth_over_d"]["virtual"] == pytest.approx(0.037 / 4.64e-3, rel=1e-12)  # 8 in physics.md
+    assert q["depth_over_d"]["virtual"] == pytest.approx(0.037 / 4.64e-3, rel=1e-12)  # 8 in docs/physics.md §3
     assert q["depth_over_d"]["real"] == pytest.approx(127.6, rel=1e-3)
     assert q["cell_x_over_d"]["virtual"] == pytest.approx(1.0 / 60 / 4.64e-3, rel=1e-12)
     assert q["cell_z_over_d"]["virtual"] == pytest.approx(2.0 / 120 / 4.64e-3, rel=1e-12)

@@ -191,7 +191,7 @@ class Time(_Table):
                              description="DEM time step [s]; default t_c / steps_per_contact (at most t_c / 5)")
     steps_per_contact: float = Field(20.0, ge=5.0, le=1000.0,
                                      description="DEM steps per contact duration t_c when dt is not given [-] "
-                                                 "(physics.md: 10 ... 20)")
+                                                 "(docs/physics.md §1: 10 ... 20)")
     frame_interval: float = Field(0.01, gt=0.0, le=1.0e6, description="interval between gas frames [s]")
     particle_frame_interval: float = Field(0.1, gt=0.0, le=1.0e6, description="interval between particle frames [s]")
     settle_time: float = Field(0.3, ge=0.0, le=1.0e4, description="DEM-only settling after the filling [s]")

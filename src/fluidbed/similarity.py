@@ -1,7 +1,7 @@
 """The similarity law: the virtual bed of particles K times larger that is simulated.
 
 Two ways to make a bed of K-times larger particles behave like the real one
-(physics.md section 3; subscript O = real bed, L = virtual bed, K = d_L / d_O):
+(docs/physics.md §3; subscript O = real bed, L = virtual bed, K = d_L / d_O):
 
 ``"fluid"`` -- the paper's law (Liu et al., IHI; their eqs. 2-8): d_L = K d_O,
     rho_p,L = rho_p,O, mu_L = K^2 mu_O, rho_f,L = K rho_f,O; contact stiffness k,

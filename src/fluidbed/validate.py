@@ -4,7 +4,7 @@ One real bed -- glass spheres d_O = 1 mm, 2600 kg/m^3, in air (1.205 kg/m^3, 1.8
 0.032 x 0.012 x 0.2 m slab, 10 240 real particles (a static bed ~0.024 m high), gas grid 4 x 50
 (cells 8 mm wide, 4 mm high: 8 mm high cells did not resolve the dense layer on the distributor at
 K = 1, see docs/validation/similarity/) -- is simulated at K = 1, 2, 4 with both similarity methods
-(physics.md section 3; at K = 1 the two methods are the same run). For each (K, method):
+(docs/physics.md §3; at K = 1 the two methods are the same run). For each (K, method):
 
 (a) the packed bed (:func:`fluidbed.bed.create_bed`, cached; one bed per K serves both methods);
 (b) packed-branch pressure drops at U0 = 0.2, 0.4, 0.6 U_mf(Wen-Yu), particles free, fitted by

@@ -1,6 +1,6 @@
 """Validation against the paper's pseudo-2-D bed (``fluidbed validate paper``).
 
-The embedded case ``paper_pseudo2d`` (physics.md section 5, Table 1) at scale K is run into a run
+The embedded case ``paper_pseudo2d`` (the paper's Table 1) at scale K is run into a run
 folder -- resumably: a later call with a longer ``t_end`` continues the run from its checkpoint --
 then analysed by :func:`fluidbed.analysis.report.analyze_run` (bubbles with eps >= 0.8 and 0.85
 crossing 0.8 m with D_b >= 0.13 m, after a start-up transient) and reported next to the paper:

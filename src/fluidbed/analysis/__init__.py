@@ -1,6 +1,6 @@
 """Analysis of a run folder: bubbles, tracks, bubble statistics, bed signals, tracers, figures.
 
-One module per concern (physics.md §4):
+One module per concern (docs/physics.md §4):
 
 - :mod:`.data`        ``load_run(run_dir) -> RunData`` (frames.h5 → NumPy arrays)
 - :mod:`.bubbles`     ``detect_bubbles(eps, x_c, z_c, threshold)`` on one ε field

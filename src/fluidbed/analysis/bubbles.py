@@ -1,4 +1,4 @@
-"""Bubble detection on one void-fraction field (physics.md §4).
+"""Bubble detection on one void-fraction field (docs/physics.md §4).
 
 A bubble is a connected region of cells with ε ≥ threshold (default 0.8; the
 paper also reports 0.85), 8-connected, that is **not connected to the
@@ -159,7 +159,7 @@ def detect_bubbles(
     ``scipy.ndimage.label`` and 8-connectivity; components touching the top row
     (the freeboard, see module docs) are dropped if ``drop_freeboard``; then
     components with area < ``min_area`` [m²] are dropped. Per bubble:
-    A = n_pixels·Δx·Δz, D_b = √(4A/π) (physics.md §4), centroid = mean pixel
+    A = n_pixels·Δx·Δz, D_b = √(4A/π) (docs/physics.md §4), centroid = mean pixel
     centre, aspect ratio from second moments (height/width).
     """
     fine, xf, zf, pdx, pdz = refine_field(eps, x_c, z_c, refine)

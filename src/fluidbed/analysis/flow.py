@@ -1,4 +1,4 @@
-"""Bed signals, tracers and time-averaged particle fields (physics.md §4, the paper's Fig. 5).
+"""Bed signals, tracers and time-averaged particle fields (docs/physics.md §4, the paper's Fig. 5).
 
 - Pressure drop ΔP(t) and bed height H(t): from ``/bed`` when the run wrote it,
   otherwise from the gas fields (ΔP = x-mean of p in the bottom row minus the

@@ -61,7 +61,7 @@ MIN_DIAMETER_WIDTH_FRACTION = 0.13
 PAPER_CASE = "paper_pseudo2d"
 """The embedded case of the paper's bed, the only one shown beside :data:`PAPER_TABLE3`."""
 
-# physics.md §5, Table 3: bubbles at 0.8 m with D_b >= 0.13 m
+# the paper's Table 3: bubbles at 0.8 m with D_b >= 0.13 m
 PAPER_TABLE3 = {
     "mean_diameter": {"experiment": 0.163, "K=4": 0.152, "K=16": 0.148},
     "mean_rise_velocity": {"experiment": 1.09, "K=4": 1.15, "K=16": 1.24},

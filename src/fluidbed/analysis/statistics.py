@@ -1,4 +1,4 @@
-"""Bubble statistics at a measuring height (physics.md §4, the paper's Table 3).
+"""Bubble statistics at a measuring height (docs/physics.md §4, the paper's Table 3).
 
 A *crossing* is a step n → n+1 of one track whose centroid goes upwards through
 the height h: z_n < h ≤ z_{n+1}. At the crossing (fraction s = (h − z_n)/(z_{n+1} − z_n)):
@@ -92,7 +92,7 @@ def bubble_crossings(
 
 
 def consistency_ratio(frequency: float, mean_diameter: float, u0: float, u_mf: float) -> float:
-    """f · (π D_b²/4) / (U0 − U_mf) [-] (physics.md §4; ≈ 0.2 in the experiment)."""
+    """f · (π D_b²/4) / (U0 − U_mf) [-] (docs/physics.md §4; ≈ 0.2 in the experiment)."""
     return float(frequency * np.pi * mean_diameter**2 / 4.0 / (u0 - u_mf))
 
 

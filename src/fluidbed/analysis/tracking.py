@@ -1,4 +1,4 @@
-"""Bubble tracking between consecutive frames (physics.md §4).
+"""Bubble tracking between consecutive frames (docs/physics.md §4).
 
 Matching, frame n → n+1 (interval Δt):
 

@@ -2,7 +2,7 @@
 
 Every law gives the momentum-exchange coefficient beta [kg/(m^3 s)]: the drag
 per unit volume of mixture is beta (u - v), and the drag on one particle is
-(physics.md, paper eq. 10)
+(docs/physics.md §2, the paper's eq. 10)
 
     F_D = beta / (1 - eps) * (u - v) * V_p,      V_p = pi d^3 / 6,
 
@@ -256,7 +256,7 @@ def beta(law_code, eps, slip, d, rho_f, mu):
 
 @njit(cache=True)
 def beta_gidaspow(eps, slip, d, rho_f, mu):
-    """Gidaspow beta [kg/(m^3 s)] (physics.md sec. 2): Ergun for eps <= 0.8, Wen-Yu above.
+    """Gidaspow beta [kg/(m^3 s)] (docs/physics.md §2): Ergun for eps <= 0.8, Wen-Yu above.
 
     Ergun: beta = 150 (1-eps)^2 mu/(eps d^2) + 1.75 (1-eps) rho_f |u-v|/d;
     Wen-Yu: beta = 0.75 C_D eps (1-eps) rho_f |u-v|/d eps^-2.65. The combination is

@@ -1,6 +1,6 @@
 """Volume-averaged gas solver on the staggered (x, z) grid (SI units).
 
-Equations (physics.md sec. 2, after Anderson & Jackson 1967 / Tsuji et al. 1993), with
+Equations (docs/physics.md §2, after Anderson & Jackson 1967 / Tsuji et al. 1993), with
 the gas taken as incompressible (constant rho_f; the pressure changes in a bed are far
 below the absolute pressure):
 
