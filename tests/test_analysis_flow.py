@@ -11,14 +11,13 @@ from fluidbed.analysis import analyze_run, format_summary_table, load_run
 from fluidbed.analysis.flow import (
     bed_height_from_fields,
     bed_signals,
-    dominant_frequency,
     particle_fields,
     pressure_drop_from_fields,
-    pressure_spectrum,
     select_region,
     select_top_layer,
     tracer_positions,
 )
+from fluidbed.analysis.signals import dominant_frequency, pressure_spectrum
 from fluidbed.analysis.synthetic import disc_field, grid_centres, write_frames_h5
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -56,7 +56,7 @@ from .simulation import (
 )
 
 __all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "ensure_run", "check_run_case", "measured_cost",
-           "run_folder_case", "working_pid", "RunFolderBusy", "BRANCH_FIXED"]
+           "branch_origin", "run_folder_case", "working_pid", "RunFolderBusy", "BRANCH_FIXED"]
 
 CHECKPOINT = "checkpoint.npz"
 FRAMES = "frames.h5"

@@ -6,7 +6,8 @@ One module per concern (physics.md §4):
 - :mod:`.bubbles`     ``detect_bubbles(eps, x_c, z_c, threshold)`` on one ε field
 - :mod:`.tracking`    ``track_bubbles(frames)`` / ``BubbleTracker`` frame to frame
 - :mod:`.statistics`  ``bubble_crossings``, ``bubble_statistics`` at a height (Table 3)
-- :mod:`.flow`        ΔP and bed height signals, dominant frequency, tracers, particle fields
+- :mod:`.signals`     probes of a gas field at a height, Welch spectra and dominant frequencies
+- :mod:`.flow`        ΔP and bed height signals, tracers, particle fields
 - :mod:`.figures`     PNGs and the movie (imported on demand: matplotlib)
 - :mod:`.report`      ``analyze_run(run_dir, ...) -> dict``, ``format_summary_table(summary)``
 
@@ -15,15 +16,9 @@ Analysis reads files; it never touches the live simulation.
 
 from .bubbles import BubbleFrame, bed_surface_height, detect_bubbles, detect_bubbles_series
 from .data import RunData, load_run
-from .flow import (
-    bed_signals,
-    dominant_frequency,
-    particle_fields,
-    pressure_spectrum,
-    select_top_layer,
-    tracer_positions,
-)
+from .flow import bed_signals, particle_fields, run_bed_signals, select_top_layer, tracer_positions
 from .report import analyze_run, format_summary_table
+from .signals import Spectrum, dominant_frequency, pressure_spectrum, probe_series, signal_spectrum
 from .statistics import BubbleStatistics, bubble_crossings, bubble_statistics, consistency_ratio
 from .tracking import BubbleTracker, TrackSet, track_bubbles
 
@@ -42,6 +37,10 @@ __all__ = [
     "bubble_statistics",
     "consistency_ratio",
     "bed_signals",
+    "run_bed_signals",
+    "Spectrum",
+    "probe_series",
+    "signal_spectrum",
     "pressure_spectrum",
     "dominant_frequency",
     "select_top_layer",

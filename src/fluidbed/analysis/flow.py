@@ -12,10 +12,7 @@
   minus outlet): :func:`startup_end`. Means, deviations and the spectrum are over
   the developed part only, unless a start time is given.
 - Dominant frequency of the pressure fluctuation: the peak of the Welch power
-  spectral density of ΔP − mean(ΔP) (``scipy.signal.welch``, Hann window),
-  refined by a parabola through the peak bin and its neighbours (log PSD). A
-  record whose peak falls in the first bin above f = 0 is too short to resolve
-  a frequency: then there is no spectrum (:data:`MIN_PEAK_BIN`).
+  spectral density of ΔP − mean(ΔP), :func:`fluidbed.analysis.signals.signal_spectrum`.
 - Tracers: particles marked at T0 (default: the top layer, z above the 90th
   percentile of z at T0) and their positions at T0 + Δt (default 6 s).
 - Time-averaged particle fields on the gas grid, particles binned by centre:
@@ -28,15 +25,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as sps
 
 from ..correlations import G
 from .bubbles import bed_surface_height
+from .signals import signal_spectrum
 
 __all__ = [
     "STARTUP_TOLERANCE",
     "STARTUP_SMOOTHING",
-    "MIN_PEAK_BIN",
     "developed_pressure_drop",
     "startup_end",
     "BedSignals",
@@ -44,8 +40,6 @@ __all__ = [
     "ParticleFields",
     "pressure_drop_from_fields",
     "bed_height_from_fields",
-    "pressure_spectrum",
-    "dominant_frequency",
     "bed_signals",
     "run_bed_signals",
     "select_top_layer",
@@ -70,76 +64,11 @@ def bed_height_from_fields(eps: np.ndarray, z_c: np.ndarray, threshold: float = 
     return np.array([bed_surface_height(e, z_c, threshold).mean() for e in eps])
 
 
-def _uniform(t: np.ndarray, y: np.ndarray):
-    """(fs, y on a uniform grid): resampled linearly if the times are not uniform."""
-    t = np.asarray(t, float)
-    y = np.asarray(y, float)
-    dt = np.diff(t)
-    if dt.size == 0 or np.any(dt <= 0):
-        raise ValueError("times must increase")
-    h = float(np.median(dt))
-    if np.allclose(dt, h, rtol=1e-3):
-        return 1.0 / h, y
-    tu = np.arange(t[0], t[-1] + 0.5 * h, h)
-    return 1.0 / h, np.interp(tu, t, y)
-
-
-def pressure_spectrum(t: np.ndarray, y: np.ndarray, nperseg: int | None = None):
-    """Welch PSD of y − mean(y): returns (frequency [Hz], PSD [unit²/Hz]).
-
-    ``nperseg`` defaults to a quarter of the record (at least 16 samples, at most
-    the whole record), i.e. a frequency resolution of 4/T with ~7 averaged
-    half-overlapping segments.
-    """
-    fs, yu = _uniform(t, y)
-    n = yu.size
-    if nperseg is None:
-        nperseg = n if n < 64 else max(16, n // 4)
-    nperseg = int(min(nperseg, n))
-    f, psd = sps.welch(yu - yu.mean(), fs=fs, nperseg=nperseg, detrend="constant")
-    return f, psd
-
-
-def _peak_bin(f: np.ndarray, psd: np.ndarray, fmin: float = 0.0) -> int | None:
-    """Index of the largest PSD value above ``fmin`` (f = 0 excluded), or None."""
-    ok = np.nonzero((f > 0) & (f >= fmin))[0]
-    if ok.size == 0 or not np.any(psd[ok] > 0):
-        return None
-    return int(ok[np.argmax(psd[ok])])
-
-
-def dominant_frequency(t: np.ndarray, y: np.ndarray, nperseg: int | None = None, fmin: float = 0.0) -> float:
-    """Frequency [Hz] of the largest PSD peak above ``fmin`` (f = 0 excluded), mean removed.
-
-    The peak bin is refined by a parabola through log PSD at the bin and its two
-    neighbours, which brings a pure tone to well within one bin (fs/nperseg).
-    """
-    f, psd = pressure_spectrum(t, y, nperseg)
-    return _refined_peak(f, psd, _peak_bin(f, psd, fmin))
-
-
-def _refined_peak(f: np.ndarray, psd: np.ndarray, j: int | None) -> float:
-    """The frequency of peak bin ``j`` refined by a parabola through log PSD (NaN for no peak)."""
-    if j is None:
-        return float("nan")
-    if 0 < j < f.size - 1 and np.all(psd[j - 1 : j + 2] > 0):
-        a, b, c = np.log(psd[j - 1 : j + 2])
-        den = a - 2 * b + c
-        if den < 0:
-            shift = 0.5 * (a - c) / den
-            return float(f[j] + np.clip(shift, -0.5, 0.5) * (f[1] - f[0]))
-    return float(f[j])
-
-
 STARTUP_TOLERANCE = 0.1
 """The start-up ends when the smoothed ΔP first comes within this fraction of the developed value [-]."""
 
 STARTUP_SMOOTHING = 0.1
 """Width of the centred window over which ΔP is averaged to find the end of the start-up [s]."""
-
-MIN_PEAK_BIN = 2
-"""A spectrum is kept when its peak lies at this Welch bin or above: a peak in the first bin above
-f = 0 is set by the record's length (its segments hold about one period), not by the bed."""
 
 
 def developed_pressure_drop(weight: float, gas_density: float, particle_density: float, height: float) -> float:
@@ -265,20 +194,10 @@ def bed_signals(
     if dp is not None and dp.size:
         out.mean_pressure_drop = float(dp.mean())
         out.std_pressure_drop = float(dp.std())
-        if dp.size < 8:
-            out.spectrum_note = f"{dp.size} samples: too few for a spectrum"
-        else:
-            f, psd = pressure_spectrum(t, dp, nperseg)
-            out.frequency_resolution = float(f[1] - f[0]) if f.size > 1 else None
-            j = _peak_bin(f, psd)
-            if j is not None and j >= MIN_PEAK_BIN:
-                out.spectrum_f, out.spectrum_psd = f, psd
-                out.peak_bin_frequency = float(f[j])
-                out.dominant_frequency = _refined_peak(f, psd, j)
-            else:
-                out.spectrum_note = (f"a record of {t[-1] - t[0]:.3g} s is too short for a spectrum: its peak lies "
-                                     f"in the first bin above 0 Hz (bins {out.frequency_resolution:.2g} Hz wide); "
-                                     "run longer")
+        spec = signal_spectrum(t, dp, nperseg)
+        out.spectrum_f, out.spectrum_psd, out.frequency_resolution = spec.f, spec.psd, spec.resolution
+        out.dominant_frequency, out.peak_bin_frequency = spec.dominant_frequency, spec.peak_bin_frequency
+        out.spectrum_note = spec.note
     if h is not None and h.size:
         out.mean_bed_height = float(h.mean())
         out.std_bed_height = float(h.std())

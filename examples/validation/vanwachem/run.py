@@ -1,0 +1,361 @@
+"""The pseudo-2-D bed of van Wachem et al. (2001), Lethe's CFD-DEM validation example (issue #22).
+
+Runs ``vanwachem.toml`` (next to this file) into a run folder -- resumably: the same command
+continues a run that a signal stopped, a longer ``--t-end`` continues a finished one -- and reports,
+from ``--t-start`` on, against the experiment:
+
+- the gas pressure at 45 mm above the distributor, averaged over x in [0.042, 0.048] m (the
+  experiment's transducer): its fluctuation, its std and its Welch spectrum with the dominant frequency;
+- the bed height (the run's /bed series: 99 % of the particle tops lie below it) and its spectrum;
+- the mean pressure drop (distributor minus outlet, less the gas head) against the net bed weight;
+- other runs (``--sensitivity RUN``): branches of this run (``fluidbed run --from RUN -o BRANCH --set
+  KEY=VALUE``, analysed from ``SETTLE`` s after their branch point) or fresh runs of a changed case
+  (``fluidbed run vanwachem.toml -o RUN --set KEY=VALUE``), with the same numbers, in one table.
+
+    NUMBA_NUM_THREADS=1 python examples/validation/vanwachem/run.py --runs RUN [--t-end S] [--t-start S]
+        [-o DIR] [--analyze-only] [--sensitivity RUN ...] [-q]
+
+The report (``README.md``, ``results.json`` in SI units, PNG figures) goes to docs/validation/vanwachem/
+by default; a hand-written ``discussion.md`` there is appended to the README. Uses fluidbed's public API only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import shlex
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from fluidbed.analysis import load_run, probe_series, run_bed_signals, signal_spectrum
+from fluidbed.analysis.figures import plot_pressure_spectrum, plot_void_fraction_series
+from fluidbed.case import case_differences, case_from_dict, load_case
+from fluidbed.correlations import G
+from fluidbed.machine import load_average, machine_info
+from fluidbed.runner import branch_origin, check_run_case, ensure_run, measured_cost, run_folder_case
+from fluidbed.similarity import scale
+
+HERE = Path(__file__).resolve().parent
+CASE_FILE = HERE / "vanwachem.toml"
+REPORT = HERE.parents[2] / "docs" / "validation" / "vanwachem"
+
+PROBE_HEIGHT = 0.045
+"""Height of the experiment's pressure transducer above the distributor [m]."""
+
+PROBE_X = (0.042, 0.048)
+"""The x range the probe is averaged over [m] (the bed is 0.09 m wide)."""
+
+T_START = 1.5
+"""Start-up left out of the statistics [s] (as in issue #22)."""
+
+SEGMENT = 2.0
+"""Welch segment [s]: bins of 0.5 Hz, about 7 half-overlapping segments over 8.5 s."""
+
+SETTLE = 1.0
+"""A branch is analysed from this long after its branch point [s]."""
+
+FULL_T_END = 10.0
+"""The length of the run the experiment is compared with [s]."""
+
+EXPERIMENT = {
+    "pressure_frequency": {"value": "2.0–2.4 (PSD peak 2.4)", "target": (1.7, 2.7)},
+    "pressure_std": {"value": "≈ 92", "target": None},
+    "mean_bed_height": {"value": "0.125 (0.094–0.149)", "target": (0.105, 0.145)},
+    "bed_height_frequency": {"value": "≈ 2.5–3", "target": None},
+    "pressure_drop_ratio": {"value": "—", "target": (0.95, 1.05)},
+}
+"""Van Wachem et al.'s numbers as digitised by Lethe and quoted in issue #22, and the issue's targets
+(the "done when" ranges: 2.2 ± 0.5 Hz, 0.125 ± 0.02 m, ΔP within 5 % of the weight)."""
+
+ISSUE_RUN = {"pressure_frequency": "5.2", "pressure_std": "38", "mean_bed_height": "0.110",
+             "bed_height_frequency": "4.4–5.2", "pressure_drop_ratio": "1.02"}
+"""fluidbed's numbers as first reported in issue #22 (a 10 s run made outside this study, t = 1.5–10 s)."""
+
+ROWS = (
+    ("pressure_frequency", "dominant frequency of the pressure at 45 mm [Hz]", ".3g"),
+    ("pressure_std", "std of the pressure at 45 mm [Pa]", ".3g"),
+    ("mean_bed_height", "mean bed height [m]", ".3f"),
+    ("bed_height_frequency", "dominant frequency of the bed height [Hz]", ".3g"),
+    ("pressure_drop_ratio", "mean ΔP (less the gas head) / net bed weight", ".3f"),
+)
+
+
+# ------------------------------------------------------------------------------------- the numbers
+def analyse(run_dir: Path, t_start: float) -> dict:
+    """The pressure probe, the bed height and the pressure drop of ``run_dir`` from ``t_start`` [s] on,
+    with the series the figures need under ``_series`` (left out of results.json)."""
+    run = load_run(run_dir, particles=False)
+    if not run.has_gas or run.bed_time is None:
+        raise SystemExit(f"{run_dir}: no gas frames or bed series to analyse")
+    used = run.gas_time >= t_start
+    if used.sum() < 2:
+        raise SystemExit(f"{run_dir}: the run reaches t = {run.gas_time[-1]:.4g} s, not past --t-start {t_start:g} s")
+    t, p = run.gas_time[used], probe_series(run.p[used], run.x_c, run.z_c, PROBE_HEIGHT, PROBE_X)
+    eps = probe_series(run.eps[used], run.x_c, run.z_c, PROBE_HEIGHT, PROBE_X)
+    p_spec = signal_spectrum(t, p, segment=SEGMENT)
+    bed = run.bed_time >= t_start
+    tb, h = run.bed_time[bed], run.bed_height[bed]
+    h_spec = signal_spectrum(tb, h, segment=SEGMENT)
+    signals = run_bed_signals(run, t_start)
+    rho_f = run.scaled["gas_density"]
+    head = rho_f * G * run.lz
+    net = signals.weight * (1.0 - rho_f / run.case["particles"]["density"])
+    dp = signals.mean_pressure_drop
+    return {
+        "t_start": t_start, "t_end": float(max(run.gas_time[-1], run.bed_time[-1])), "window": float(t[-1] - t[0]),
+        "pressure_frequency": p_spec.dominant_frequency, "pressure_mean": float(p.mean()),
+        "pressure_std": float(p.std()), "pressure_spectrum": p_spec.to_dict(),
+        "void_fraction_mean": float(eps.mean()), "void_fraction_std": float(eps.std()),
+        "mean_bed_height": float(h.mean()), "bed_height_min": float(h.min()), "bed_height_max": float(h.max()),
+        "bed_height_std": float(h.std()), "bed_height_frequency": h_spec.dominant_frequency,
+        "bed_height_spectrum": h_spec.to_dict(),
+        "mean_pressure_drop": dp, "std_pressure_drop": signals.std_pressure_drop, "bed_weight": signals.weight,
+        "net_bed_weight": net, "gas_head": head, "pressure_drop_ratio": (dp - head) / net,
+        "distributor_load_ratio": None if signals.mean_distributor_load is None
+        else signals.mean_distributor_load / net,
+        "notes": run.notes,
+        "_series": {"run": run, "t": t, "p": p, "p_spec": p_spec, "tb": tb, "h": h, "h_spec": h_spec,
+                    "signals": signals},
+    }
+
+
+def other_run(case, path: Path, t_start: float) -> dict:
+    """A row of the sensitivity table: a branch of the study's run from SETTLE s after its branch point,
+    or a fresh run of a changed case from ``t_start``, with what differs from the study's case."""
+    origin = branch_origin(path)
+    if origin is None:
+        changes = "; ".join(f"{k} = {b!r}" for k, a, b in case_differences(case, case_from_dict(run_folder_case(path))))
+        kind, start = "fresh run", t_start
+    else:
+        source, t_branch, changes = origin
+        kind, start = f"branch of {source} at t = {t_branch:.4g} s", t_branch + SETTLE
+    row = analyse(path, start)
+    row.pop("_series")
+    cost = measured_cost((path / "log.txt").read_text(encoding="utf-8"))
+    return {"run": str(path), "kind": kind, "changes": changes or "none", **row,
+            "wall_per_simulated_s": cost["wall_per_simulated_s"]}
+
+
+# ------------------------------------------------------------------------------------- the figures
+def _figure(rows: int) -> tuple[Figure, list]:
+    fig = Figure(figsize=(8.0, 2.6 * rows + 0.4), dpi=100, layout="constrained")
+    return fig, list(fig.subplots(rows, 1))
+
+
+def _series_figure(t, y, spec, label: str, unit: str, path: Path, mean_removed: bool,
+                   band: tuple[float, float, str]) -> None:
+    """y(t) over the window and its Welch PSD with the dominant frequency and the experiment's ``band``
+    (f_lo [Hz], f_hi [Hz], label) marked."""
+    fig, (a, b) = _figure(2)
+    a.plot(t, y - y.mean() if mean_removed else y, lw=0.7)
+    a.set_xlabel("t [s]")
+    a.set_ylabel(f"{label}{' − mean' if mean_removed else ''} [{unit}]")
+    a.set_title(f"{label}: std {y.std():.3g} {unit} over t = {t[0]:.3g}–{t[-1]:.3g} s", fontsize=10)
+    if spec.f is None:
+        b.set_xticks([])
+        b.set_yticks([])
+        b.text(0.5, 0.5, textwrap.fill(f"no spectrum: {spec.note}", 70), ha="center", va="center", fontsize=9,
+               transform=b.transAxes)
+    else:
+        b.semilogy(spec.f[1:], spec.psd[1:], marker=".", lw=1.0)
+        b.set_ylim(spec.psd[1:].max() * 1e-4, spec.psd[1:].max() * 3.0)
+        b.axvline(spec.dominant_frequency, color="tab:red", ls="--", lw=0.8,
+                  label=f"dominant {spec.dominant_frequency:.2f} Hz")
+        b.axvspan(band[0], band[1], color="0.9", label=band[2])
+        b.set_xlim(0.0, 15.0)
+        b.legend(fontsize=8)
+    b.set_xlabel("frequency [Hz]")
+    b.set_ylabel(f"PSD [{unit}²/Hz]")
+    b.set_title("Welch spectrum" + ("" if spec.resolution is None else
+                                    f", segments of {1 / spec.resolution:.3g} s (bins {spec.resolution:.2g} Hz)"),
+                fontsize=10)
+    fig.savefig(path)
+
+
+def figures(series: dict, out_dir: Path) -> list[str]:
+    """The report's PNGs; returns their names."""
+    s = series
+    _series_figure(s["t"], s["p"], s["p_spec"], "pressure at 45 mm", "Pa", out_dir / "pressure_45mm.png", True,
+                   (*EXPERIMENT["pressure_frequency"]["target"], "#22's target, 2.2 ± 0.5 Hz"))
+    _series_figure(s["tb"], s["h"], s["h_spec"], "bed height", "m", out_dir / "bed_height.png", False,
+                   (2.5, 3.0, "experiment, ≈ 2.5–3 Hz"))
+    plot_pressure_spectrum(s["signals"], out_dir / "pressure_drop.png")
+    run = s["run"]
+    frames = np.arange(run.gas_time.size)[-1:-31:-5][::-1]  # the last 0.3 s, every 0.05 s
+    plot_void_fraction_series(run.eps[frames], run.gas_time[frames], run.x_c, run.z_c,
+                              out_dir / "void_fraction_series.png")
+    return ["pressure_45mm.png", "bed_height.png", "pressure_drop.png", "void_fraction_series.png"]
+
+
+# ------------------------------------------------------------------------------------- the report
+def _num(v, fmt: str) -> str:
+    return "—" if v is None else format(v, fmt)
+
+
+def _within(key: str, value) -> str:
+    target = EXPERIMENT[key]["target"]
+    if target is None or value is None:
+        return "—"
+    return "yes" if target[0] <= value <= target[1] else "no"
+
+
+def readme(r: dict) -> str:
+    a, c, m = r["analysis"], r["case"], r["machine"]
+    short = a["t_end"] < FULL_T_END - 1e-6
+    lines = [
+        "# Validation: the pseudo-2-D bed of van Wachem et al. (2001)",
+        "",
+        f"Made by `{r['command']}` on {r['date']} (run folder `{r['run_dir']}`, this call: {r['run']['action']}).",
+        "",
+    ]
+    if short:
+        lines += [f"**A short run: simulated to t = {a['t_end']:.4g} s, statistics over t = {a['t_start']:g}–"
+                  f"{a['t_end']:.4g} s ({a['window']:.3g} s). The comparison of issue #22 is over t = {T_START:g}–"
+                  f"{FULL_T_END:g} s; these numbers are a first look, not that result.** The same command without "
+                  f"`--t-end` and `--t-start` continues the run to {FULL_T_END:g} s and reports it.", ""]
+    else:
+        lines += [f"Simulated to t = {a['t_end']:.4g} s; statistics over t = {a['t_start']:g}–{a['t_end']:.4g} s.", ""]
+    lines += [
+        "## Against the experiment",
+        "",
+        "| quantity | experiment | target (#22) | fluidbed, this run | within? | fluidbed as first reported in #22 |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, label, fmt in ROWS:
+        e = EXPERIMENT[key]
+        target = "—" if e["target"] is None else f"{e['target'][0]:g}–{e['target'][1]:g}"
+        value = _num(a[key], fmt)
+        if key == "mean_bed_height":
+            value += f" ({a['bed_height_min']:.3f}–{a['bed_height_max']:.3f})"
+        lines.append(f"| {label} | {e['value']} | {target} | {value} | {_within(key, a[key])} | {ISSUE_RUN[key]} |")
+    ps, hs = a["pressure_spectrum"], a["bed_height_spectrum"]
+    lines += [
+        "",
+        f"- Pressure at 45 mm: the gas pressure (relative to the outlet) averaged over x = {PROBE_X[0]:g}–"
+        f"{PROBE_X[1]:g} m at z = {PROBE_HEIGHT:g} m, from the gas frames every {c['frame_interval']:g} s; mean "
+        f"{a['pressure_mean']:.4g} Pa. Welch spectrum: {SEGMENT:g} s segments, bins {_num(ps['frequency_resolution'], '.2g')} Hz"
+        + (f"; {ps['note']}" if ps["note"] else "") + ". The void fraction at the probe: mean "
+        f"{a['void_fraction_mean']:.3f}, std {a['void_fraction_std']:.3f}.",
+        f"- Bed height: below it lie 99 % of the particle tops, sampled every gas step; std {a['bed_height_std']:.3g} m"
+        + (f"; {hs['note']}" if hs["note"] else "") + ".",
+        f"- Pressure drop (distributor minus outlet): mean {a['mean_pressure_drop']:.4g} Pa (std "
+        f"{a['std_pressure_drop']:.3g} Pa); less the gas head ρf g lz = {a['gas_head']:.3g} Pa, against the net bed "
+        f"weight M g (1 − ρf/ρp) / A = {a['net_bed_weight']:.4g} Pa (gross {a['bed_weight']:.4g} Pa): ratio "
+        f"{a['pressure_drop_ratio']:.4f}"
+        + ("" if a["distributor_load_ratio"] is None else
+           f"; the distributor carries {a['distributor_load_ratio']:.4f} of the net weight") + ".",
+        "",
+        "## The case as run",
+        "",
+        f"[`examples/validation/vanwachem/vanwachem.toml`](../../../examples/validation/vanwachem/vanwachem.toml): "
+        f"{c['particles']:,} spheres, d = {1e3 * c['diameter']:.4g} mm, ρp = {c['particle_density']:g} kg/m³, in a "
+        f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; linear spring k = {c['stiffness']:g} N/m, e = "
+        f"{c['restitution']:g}, μ = {c['friction']:g} (walls the same); gas ρf = {c['gas_density']:g} kg/m³, "
+        f"μ = {c['gas_viscosity']:.3g} Pa s, U0 = {c['u0']:g} m/s uniform, {c['drag']} drag, grid {c['nx']} × {c['nz']} "
+        f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, front/back walls without friction; "
+        f"DEM dt = {c['dt']:.4g} s.",
+        "",
+        f"Cost: {_num(r['cost']['wall_per_simulated_s'], '.4g')} s of wall time per simulated second over "
+        f"{len(r['cost']['legs'])} leg(s) ({r['cost']['wall_s']:.4g} s for {r['cost']['simulated_s']:.4g} s; making the "
+        f"bed, {r['cost']['bed_wall_s']:.3g} s, not included; the threads are those of the commands that ran the "
+        f"legs) on {m['cpu']} ({m['cores']} cores, shared with other work: load average {r['load_average']} at "
+        f"the end of this call, which had {m['numba_threads']} numba thread(s)).",
+        "",
+    ]
+    if r["sensitivity"]:
+        lines += ["## Sensitivity: one change at a time", "",
+                  f"Branches are analysed from {SETTLE:g} s after their branch point, fresh runs from "
+                  f"{r['settings']['t_start']:g} s.", "",
+                  "| run | changes | window [s] | f(p 45 mm) [Hz] | std p [Pa] | mean H [m] | f(H) [Hz] | ΔP / weight "
+                  "| wall s / simulated s |", "|---|---|---|---|---|---|---|---|---|"]
+        for b in [{"run": r["run_dir"], "changes": "— (this study's run)", "wall_per_simulated_s":
+                   r["cost"]["wall_per_simulated_s"], **a}, *r["sensitivity"]]:
+            lines.append(
+                f"| `{b['run']}` | {b['changes']} | {b['t_start']:.4g}–{b['t_end']:.4g} "
+                f"| {_num(b['pressure_frequency'], '.3g')} | {b['pressure_std']:.3g} | {b['mean_bed_height']:.3f} "
+                f"| {_num(b['bed_height_frequency'], '.3g')} | {b['pressure_drop_ratio']:.3f} "
+                f"| {_num(b['wall_per_simulated_s'], '.4g')} |")
+        lines.append("")
+    lines += ["## Figures", ""] + [f"- [{f}]({f})" for f in r["figures"]]
+    if a["notes"]:
+        lines += ["", "Notes:", "", *(f"- {n}" for n in a["notes"])]
+    lines.append("")
+    if r.get("discussion"):
+        lines += [r["discussion"].strip(), ""]
+    return "\n".join(lines)
+
+
+def _case_info(case) -> dict:
+    p, g = case.particles, case.gas
+    return {"particles": p.count, "diameter": p.diameter, "particle_density": p.density,
+            "domain": [case.domain.lx, case.domain.ly, case.domain.lz], "stiffness": case.contact.stiffness,
+            "restitution": case.contact.restitution, "friction": case.contact.friction, "gas_density": g.density,
+            "gas_viscosity": g.viscosity, "u0": g.u0, "drag": g.drag, "nx": g.nx, "nz": g.nz,
+            "cell_over_d": case.domain.lx / g.nx / p.diameter, "side_walls": g.side_walls, "dt": scale(case).dt,
+            "frame_interval": case.time.frame_interval}
+
+
+# ------------------------------------------------------------------------------------- the study
+def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_start: float = T_START,
+          analyze_only: bool = False, sensitivity=(), command: str = "", progress: bool = True) -> dict | None:
+    """Run (or continue) ``case`` in ``run_dir`` to ``t_end`` [s] and write the report to ``out_dir``.
+    Returns the results, or None when a signal stopped the run (it is checkpointed: call again)."""
+    if analyze_only:
+        check_run_case(case, run_dir)
+        run = {"action": "none (--analyze-only)"}
+    else:
+        run = ensure_run(case, run_dir, t_end, progress)
+        if run["stopped_by"]:
+            print(f"stopped by {run['stopped_by']} at t = {run['time']:.6g} s; the same command continues the run",
+                  file=sys.stderr)
+            return None
+    analysis = analyse(run_dir, t_start)
+    series = analysis.pop("_series")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = {
+        "command": command, "date": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "machine": machine_info(), "load_average": load_average(), "run_dir": str(run_dir), "run": run,
+        "settings": {"t_start": t_start, "probe_height": PROBE_HEIGHT, "probe_x": list(PROBE_X),
+                     "welch_segment": SEGMENT, "branch_settle": SETTLE},
+        "case": _case_info(case), "analysis": analysis,
+        "experiment": EXPERIMENT, "issue_run": ISSUE_RUN,
+        "cost": measured_cost((run_dir / "log.txt").read_text(encoding="utf-8")),
+        "sensitivity": [other_run(case, Path(b), t_start) for b in sensitivity],
+        "figures": figures(series, out_dir),
+    }
+    if (out_dir / "discussion.md").exists():
+        results["discussion"] = (out_dir / "discussion.md").read_text(encoding="utf-8")
+    (out_dir / "README.md").write_text(readme(results), encoding="utf-8")
+    (out_dir / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=Path, default=Path("runs/vanwachem"), help="the run folder (default: runs/vanwachem)")
+    ap.add_argument("--t-end", type=float, help="simulated time to run to [s] (default: the case's, 10 s); a longer "
+                    "one continues the run")
+    ap.add_argument("--t-start", type=float, default=T_START, help=f"start-up left out [s] (default {T_START:g})")
+    ap.add_argument("-o", "--output", type=Path, default=REPORT, help="report folder (default: docs/validation/vanwachem)")
+    ap.add_argument("--analyze-only", action="store_true", help="do not run: analyse the run folder as it is")
+    ap.add_argument("--sensitivity", action="append", default=[], metavar="RUN",
+                    help="a branch of the run (fluidbed run --from RUN -o BRANCH --set ...) or a fresh run of a changed "
+                         "case, reported beside it; repeatable")
+    ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    args = ap.parse_args(argv)
+    threads = os.environ.get("NUMBA_NUM_THREADS")
+    command = (f"NUMBA_NUM_THREADS={threads} " if threads else "") + "python examples/validation/vanwachem/run.py " \
+        + shlex.join(sys.argv[1:] if argv is None else argv)
+    results = study(load_case(CASE_FILE), args.runs, args.output, args.t_end, args.t_start, args.analyze_only,
+                    args.sensitivity, command, not args.quiet)
+    return 130 if results is None else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

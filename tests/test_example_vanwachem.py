@@ -1,0 +1,76 @@
+"""The van Wachem study (examples/validation/vanwachem/run.py) end to end on a tiny bed of the same box:
+run, report, continue, analyse again, and a fresh run of a changed case in the sensitivity table."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from fluidbed.case import case_from_dict, load_case
+
+DRIVER = Path(__file__).resolve().parents[1] / "examples" / "validation" / "vanwachem" / "run.py"
+
+
+@pytest.fixture(scope="module")
+def vw():
+    spec = importlib.util.spec_from_file_location("vanwachem_run", DRIVER)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _tiny(vw, stiffness=200.0):
+    """The study's case with 1400 spheres of 3 mm (a static bed 4.6 cm high) in the same box cut to 0.15 m."""
+    data = json.loads(load_case(vw.CASE_FILE).model_dump_json())
+    data["domain"]["lz"] = 0.15
+    data["particles"].update(diameter=3e-3, count=1400)
+    data["contact"]["stiffness"] = stiffness
+    data["gas"].update(nz=30, u0=1.6)
+    data["time"].update(settle_time=0.05, particle_frame_interval=0.2)
+    return case_from_dict(data)
+
+
+def test_the_case_file_is_the_issues_bed(vw):
+    c = load_case(vw.CASE_FILE)
+    assert (c.domain.lx, c.domain.ly, c.domain.lz) == (0.09, 0.008, 0.3)
+    assert (c.particles.count, c.particles.diameter, c.particles.density) == (17562, 1.545e-3, 1150.0)
+    assert (c.contact.stiffness, c.contact.restitution, c.contact.friction) == (200.0, 0.9, 0.3)
+    assert (c.walls.restitution, c.walls.friction) == (0.9, 0.3)
+    assert (c.gas.density, c.gas.viscosity, c.gas.u0, c.gas.drag, c.gas.nx, c.gas.nz) == (
+        1.28, 1.7e-5, 0.9, "di_felice", 18, 60)
+    assert c.similarity.K == 1.0 and c.similarity.count_mode == "nominal"
+
+
+def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, monkeypatch):
+    monkeypatch.setenv("FLUIDBED_CACHE", str(tmp_path / "cache"))
+    case, run, out = _tiny(vw), tmp_path / "run", tmp_path / "report"
+    r = vw.study(case, run, out, t_end=0.4, t_start=0.2, command="test", progress=False)
+    a = r["analysis"]
+    assert r["run"]["action"] == "ran" and a["t_end"] == pytest.approx(0.4, abs=1e-3)
+    assert a["window"] == pytest.approx(0.2, abs=0.011)
+    # a fluidized bed carries its weight: the mean ΔP within 15 % of it even this early
+    assert a["pressure_drop_ratio"] == pytest.approx(1.0, abs=0.15)
+    assert a["net_bed_weight"] == pytest.approx(a["bed_weight"] * (1 - 1.28 / 1150.0))
+    # the probe at 45 mm sits inside the bed: a pressure below ΔP and above 0, and particles around it
+    assert 0.0 < a["pressure_mean"] < a["mean_pressure_drop"] and a["void_fraction_mean"] < 0.9
+    assert 0.02 < a["mean_bed_height"] < 0.15
+    text = (out / "README.md").read_text(encoding="utf-8")
+    assert "**A short run: simulated to t = 0.4 s" in text and "| dominant frequency of the pressure at 45 mm" in text
+    assert all((out / f).stat().st_size > 1000 for f in r["figures"])
+    assert json.loads((out / "results.json").read_text(encoding="utf-8"))["analysis"]["pressure_std"] == a["pressure_std"]
+    # the same call continues the run; --analyze-only gives the same numbers
+    longer = vw.study(case, run, out, t_end=0.5, t_start=0.2, progress=False)
+    assert longer["run"]["action"] == "resumed" and longer["analysis"]["t_end"] == pytest.approx(0.5, abs=1e-3)
+    again = vw.study(case, run, out, t_start=0.2, analyze_only=True)
+    assert again["analysis"]["pressure_std"] == longer["analysis"]["pressure_std"]
+    # a fresh run of a changed case: its changes named in the sensitivity table
+    changed, stiff = _tiny(vw, stiffness=400.0), tmp_path / "stiff"
+    vw.study(changed, stiff, tmp_path / "stiff_report", t_end=0.4, t_start=0.2, progress=False)
+    both = vw.study(case, run, out, t_start=0.2, analyze_only=True, sensitivity=[str(stiff)])
+    row = both["sensitivity"][0]
+    assert row["kind"] == "fresh run" and row["changes"] == "contact.stiffness = 400.0"
+    assert "| `" + str(stiff) + "` | contact.stiffness = 400.0 |" in (out / "README.md").read_text(encoding="utf-8")
+    # another case in the study's folder is refused, naming the key
+    with pytest.raises(ValueError, match="contact.stiffness"):
+        vw.study(changed, run, out, analyze_only=True)
