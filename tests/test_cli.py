@@ -201,7 +201,15 @@ def test_set_overrides_a_case_value_and_is_validated(tmp_path, capsys):
     # t_c ~ k^-1/2: four times the spring halves the contact; ten steps per contact instead of twenty
     assert q["contact_duration"]["virtual"] == pytest.approx(0.5 * base["contact_duration"]["virtual"], rel=1e-3)
     assert q["dt"]["virtual"] == pytest.approx(q["contact_duration"]["virtual"] / 10, rel=1e-3)
-    assert q["dt"]["note"] == "t_c/10"
+    assert q["dt"]["note"] == "t_c/10 (time.steps_per_contact)"
+    # a low restitution needs more steps than asked for (30 alpha(e)), and the note says why
+    from fluidbed.dem.contact import steps_per_contact
+    rc, out, _ = cli(capsys, "scale", path, "--K", 2, "--json", "--set", "contact.restitution=0.1",
+                     "--set", "time.steps_per_contact=10")
+    q = json.loads(out)["quantities"]
+    steps = steps_per_contact(0.1, 10)
+    assert steps > 10 and q["dt"]["virtual"] == pytest.approx(q["contact_duration"]["virtual"] / steps, rel=1e-3)
+    assert q["dt"]["note"].startswith(f"t_c/{steps:.3g}: more than time.steps_per_contact = 10")
     for setting, words in (("contact.stifness=3", ("contact.stifness", "did you mean 'contact.stiffness'")),
                            ("time.steps_per_contact=2", ("time.steps_per_contact = 2", ">= 5")),
                            ("stiffness", ("--set stiffness: expected TABLE.KEY=VALUE",))):
