@@ -21,12 +21,20 @@ def test_any_changed_module_changes_the_cache_folder(tmp_path):
     assert source_hash(tmp_path) == before
 
 
-def test_numba_uses_the_folder_of_this_source_unless_the_user_chose_one(tmp_path):
+def test_numba_uses_the_folder_of_this_source_unless_the_user_chose_one(tmp_path, monkeypatch):
     from numba.core import config
 
-    if not os.environ.get("NUMBA_CACHE_DIR"):
-        assert config.CACHE_DIR == str(numba_cache_dir(Path(fluidbed.__file__).parent))
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    out = subprocess.run([sys.executable, "-c", "import fluidbed; from numba.core import config; print(config.CACHE_DIR)"],
-                         env=env, capture_output=True, text=True, check=True).stdout.strip()
-    assert out == str(tmp_path)
+    ours = str(numba_cache_dir(Path(fluidbed.__file__).parent))
+    if os.environ["NUMBA_CACHE_DIR"] == ours:  # not chosen by the user
+        assert config.CACHE_DIR == ours
+        # numba re-reads its settings when the environment changes: the folder must survive that
+        monkeypatch.setenv("FLUIDBED_TEST_CHANGED_ENVIRONMENT", "1")
+        config._env_reloader.update()
+        assert config.CACHE_DIR == ours
+    code = "import fluidbed; from numba.core import config; print(config.CACHE_DIR)"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == ours
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == str(tmp_path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 from pathlib import Path
 
 __all__ = ["source_hash", "numba_cache_dir", "use_numba_cache_dir"]
@@ -32,9 +33,14 @@ def numba_cache_dir(root: Path) -> Path:
 
 
 def use_numba_cache_dir() -> None:
-    """Point numba's cache at :func:`numba_cache_dir` of this package, unless the user set NUMBA_CACHE_DIR."""
+    """Point numba's cache at :func:`numba_cache_dir` of this package, unless the user set NUMBA_CACHE_DIR.
+
+    The folder goes into the environment, not only into numba's config: numba re-reads its settings
+    from the environment whenever the environment changes, which would reset a value set in the config
+    alone to numba's default (the stale ``__pycache__``). Processes started from this one inherit it.
+    """
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    from numba.core import config
-
-    config.CACHE_DIR = str(numba_cache_dir(Path(__file__).parent))
+    os.environ["NUMBA_CACHE_DIR"] = str(numba_cache_dir(Path(__file__).parent))
+    if "numba.core.config" in sys.modules:
+        sys.modules["numba.core.config"].CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
