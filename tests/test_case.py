@@ -52,6 +52,7 @@ BAD_VALUES = [
     ("similarity", "K", 0.5, ["similarity.K = 0.5", ">= 1 and <= 1000"]),
     ("gas", "u0", -1.0, ["gas.u0 = -1.0", ">= 0", "m/s"]),
     ("gas", "nz", 1, ["gas.nz = 1", ">= 2"]),
+    ("gas", "smoothing_length", -1e-3, ["gas.smoothing_length = -0.001", ">= 0", "in m"]),
     ("time", "dt", -1e-5, ["time.dt = -1e-05", "> 0"]),
     ("time", "t_end", float("inf"), ["time.t_end = inf", "not a finite number", "> 0"]),
     ("output", "checkpoint_minutes", float("nan"), ["output.checkpoint_minutes = nan", "finite"]),

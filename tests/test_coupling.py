@@ -97,6 +97,34 @@ def test_fluidized_bed_carries_its_weight(packed_bed):
     assert np.all(np.abs(total) <= 1e-9 * np.abs(balance["particles"]).max())
 
 
+def test_smoothed_void_fraction_is_what_the_gas_and_the_drag_see(packed_bed):
+    """gas.smoothing_length: the gas's eps is the cloud-in-cell field filtered over the length (the
+    solids volume kept), the particles' drag sees it, and the momentum exchanged still balances."""
+    from fluidbed.gas.void_fraction import CellSmoother, interpolate_cells_to_particles, void_fraction
+
+    data = small_case(2.0 * U_MF).model_dump()
+    data["gas"]["smoothing_length"] = 2 * D
+    sim = Simulation(scale(case_from_dict(data)), bed=packed_bed)
+    sim.run(0.1)
+    while sim.coupling.in_gas_step:
+        sim.advance()
+    balance = sim.coupling.momentum_balance()
+    total = balance["particles"] + balance["gas"] + balance["pending"] + balance["boundaries"]
+    assert np.all(np.abs(total) <= 1e-9 * np.abs(balance["particles"]).max())
+    dem, grid = sim.dem, sim.grid
+    raw = void_fraction(dem.pos, dem.radius, grid, eps_min=0.0)
+    smooth = CellSmoother(grid, 2 * D)(raw)
+    assert sim.coupling.void_fraction() == pytest.approx(np.clip(smooth, 0.3, 1.0), abs=1e-12)
+    assert np.sum(1 - smooth) == pytest.approx(np.sum(1 - raw), rel=1e-12)  # the solids volume kept
+    # and the field smoother from cell to cell (a kernel 8 mm long against 12 mm cells)
+    assert np.abs(np.diff(smooth, axis=0)).mean() < 0.8 * np.abs(np.diff(raw, axis=0)).mean()
+    # a gas step of the particles where they are: the gas and the drag at the particles take the smoothed field
+    sim.coupling.advance(move_particles=False)
+    assert sim.gas.eps == pytest.approx(np.clip(smooth, 0.3, 1.0), abs=1e-12)
+    eps_p = sim.coupling.particles.to_host(sim.coupling.eps_p)
+    assert eps_p == pytest.approx(interpolate_cells_to_particles(sim.gas.eps, dem.pos, grid), abs=1e-12)
+
+
 def test_minimum_fluidization_velocity_from_pressure_sweep():
     """Packed-branch pressure drops (particles free to move) fitted by a U + b U^2 meet the bed weight at U_mf.
 

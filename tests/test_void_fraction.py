@@ -8,6 +8,7 @@ from hypothesis.extra.numpy import arrays
 
 from fluidbed.gas.grid import Grid2D
 from fluidbed.gas.void_fraction import (
+    CellSmoother,
     interpolate_cells_to_particles,
     interpolate_faces_to_particles,
     particle_volume_to_grid,
@@ -149,3 +150,55 @@ def test_shape_errors():
         interpolate_faces_to_particles(np.zeros((g.nx, g.nz)), np.zeros((g.nx, g.nz + 1)), np.zeros((1, 3)), g)
     with pytest.raises(ValueError):
         particle_volume_to_grid(np.zeros((3, 2)), np.ones(3), g)
+
+
+# --- the smoothing of a cell field over a length (gas.smoothing_length) -------------------------------------
+
+
+def test_smoothing_of_a_point_value_is_the_helmholtz_kernel():
+    """(1 - L^2 lap) phi_s = delta on a line: phi_s ~ r^|i| with cosh(-ln r) = 1 + dz^2 / (2 L^2), exactly on
+    the cells; its variance tends to the continuum kernel's 2 L^2 as dz / L -> 0."""
+    n, dz, length = 801, 1e-3, 6e-3
+    line = Grid2D(nx=1, nz=n, lx=0.01, lz=n * dz, depth=0.01)
+    field = np.zeros((1, n))
+    field[0, n // 2] = 1.0
+    smooth = CellSmoother(line, length)(field)[0]
+    r = np.exp(-np.arccosh(1.0 + dz**2 / (2 * length**2)))
+    centre = smooth[n // 2 - 40 : n // 2 + 41]
+    assert centre[1:] / centre[:-1] == pytest.approx(np.where(np.arange(80) < 40, 1 / r, r), rel=1e-9)
+    z = (np.arange(n) - n // 2) * dz
+    assert smooth.sum() == pytest.approx(1.0, abs=1e-12)
+    assert np.sum(smooth * z**2) == pytest.approx(2 * length**2, rel=0.01)
+
+
+@settings(max_examples=25, deadline=None)
+@given(arrays(np.float64, (7, 11), elements=st.floats(0.3, 1.0)), st.floats(1e-3, 0.1))
+def test_smoothing_keeps_the_total_a_uniform_field_and_the_bounds(field, length):
+    smooth = CellSmoother(GRID, length)(field)
+    assert smooth.sum() == pytest.approx(field.sum(), rel=1e-12)
+    assert smooth.min() >= field.min() - 1e-12 and smooth.max() <= field.max() + 1e-12
+    assert CellSmoother(GRID, length)(np.full((7, 11), 0.42)) == pytest.approx(np.full((7, 11), 0.42), rel=1e-12)
+
+
+def test_smoothing_acts_in_both_directions_with_each_cell_size():
+    """A column of solids spreads along x with the x cell size, a row along z with the z cell size."""
+    length = 0.015
+    smoother = CellSmoother(GRID, length)
+    for axis, h in ((0, GRID.dx), (1, GRID.dz)):
+        field = np.zeros(GRID.shape)
+        field[(3, slice(None)) if axis == 0 else (slice(None), 5)] = 1.0
+        smooth = smoother(field)
+        profile = smooth[:, 4] if axis == 0 else smooth[2, :]
+        # uniform along the line, and across it the discrete kernel's centre over its neighbour
+        assert np.ptp(smooth[3, :] if axis == 0 else smooth[:, 5]) == pytest.approx(0.0, abs=1e-12)
+        k = 3 if axis == 0 else 5
+        e = (length / h) ** 2
+        # the middle row of (1 + 2e) phi_k - e (phi_k-1 + phi_k+1) = 1 with the neighbours equal
+        assert (1 + 2 * e) * profile[k] - 2 * e * profile[k + 1] == pytest.approx(1.0, rel=1e-9)
+
+
+def test_smoothing_refuses_a_length_that_is_not_positive_and_a_field_of_another_shape():
+    with pytest.raises(ValueError, match="smoothing length 0.0 m: must be > 0"):
+        CellSmoother(GRID, 0.0)
+    with pytest.raises(ValueError, match="field must have shape"):
+        CellSmoother(GRID, 0.01)(np.zeros((7, 10)))

@@ -170,6 +170,10 @@ class Gas(_Table):
     side_walls: Literal["no-slip", "free-slip"] = "no-slip"
     wall_friction: bool = Field(False, description="Hele-Shaw friction of the front/back walls, 12 mu u / ly^2")
     eps_min: float = Field(0.3, gt=0.0, lt=1.0, description="lower bound on the void fraction [-]")
+    smoothing_length: float = Field(0.0, ge=0.0, le=1.0e3,
+                                    description="void-fraction smoothing length L [m]: the cloud-in-cell void "
+                                                "fraction filtered by eps_s - L^2 lap(eps_s) = eps (a kernel "
+                                                "of width ~ 2 L); 0 = no smoothing")
     coupling_interval: int = Field(0, ge=0, le=10**6, description="DEM steps per gas step; 0 = chosen from the CFL")
 
     @field_validator("drag")

@@ -3,7 +3,8 @@
 One gas step of length n dt_DEM (docs/method.md, "One coupled step"; n from the gas step's stability
 bound, :meth:`GasCoupling.substeps`):
 
-1. void fraction eps from the particles (CIC, :mod:`fluidbed.gas.void_fraction`);
+1. void fraction eps from the particles (CIC, :mod:`fluidbed.gas.void_fraction`), smoothed over the
+   case's ``gas.smoothing_length`` when it is > 0 (:class:`fluidbed.gas.void_fraction.CellSmoother`);
 2. per particle the drag coefficient c_i = beta/(1 - eps) V_p (paper eq. 10, with the gas
    velocity and eps interpolated to the particle), spread onto the faces as the implicit
    coefficient B = sum w c / V_cell and target B V = sum w c v / V_cell;
@@ -34,6 +35,7 @@ from .gas.drag import drag_coefficient_per_volume, drag_law_code
 from .gas.grid import Grid2D, interpolate_on_grid, sum_to_nearest
 from .gas.solver import GasSolver, face_void_fraction
 from .gas.void_fraction import (
+    CellSmoother,
     interpolate_cells_to_particles,
     interpolate_faces_to_particles,
     spread_particles_to_faces,
@@ -165,13 +167,14 @@ class GasCoupling:
     """The gas phase of a run and its two-way coupling with a :class:`DEMSystem`.
 
     Parameters: the DEM system, the gas grid, the gas solver, the drag law name, the
-    diameter ratio d_drag/d, the void-fraction floor, and the number of DEM steps per gas
-    step (0: from the gas step's stability bound at ``GAS_CFL``, at most ``max_substeps``).
+    diameter ratio d_drag/d, the void-fraction floor, the number of DEM steps per gas
+    step (0: from the gas step's stability bound at ``GAS_CFL``, at most ``max_substeps``),
+    and the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is).
     """
 
     def __init__(self, dem: DEMSystem, grid: Grid2D, solver: GasSolver, drag: str,
                  drag_diameter_factor: float, eps_min: float, coupling_interval: int = 0,
-                 max_substeps: int = 100):
+                 max_substeps: int = 100, smoothing_length: float = 0.0):
         self.dem = dem
         self.grid = grid
         self.solver = solver
@@ -180,6 +183,8 @@ class GasCoupling:
         self.eps_min = float(eps_min)
         self.coupling_interval = int(coupling_interval)
         self.max_substeps = int(max_substeps)
+        self.smoothing_length = float(smoothing_length)
+        self._smoother = None
         n = dem.n
         if dem.device == "cuda":
             from .cuda.coupling import CudaParticles
@@ -202,11 +207,21 @@ class GasCoupling:
         self.exchanged_gas = np.zeros(2)  # cumulative drag momentum given to the gas [N s] (x, z)
         self.exchanged_boundaries = np.zeros(2)  # taken by the fixed-velocity faces [N s] (x, z)
         self.y_drag_impulse = 0.0
-        self.solver.eps = self.particles.void_fraction(self.eps_min)
+        self.solver.eps = self.void_fraction()
         self.timing = {"coupling": 0.0, "gas": 0.0, "dem": 0.0}  # wall-clock seconds spent in each part
         # faces the gas solver integrates: interior x-faces, z-faces above the distributor
         self.solved_u, self.solved_w = _solved_faces(grid)
         self._step_grid = None  # the grid of the gas step in progress, when a branch changed the grid in it
+
+    def void_fraction(self) -> np.ndarray:
+        """The gas's void fraction of the particles as they are now, (nx, nz) [-]: cloud in cell, smoothed
+        over ``smoothing_length`` when it is > 0 (the smoothing keeps the solids volume; the floor
+        ``eps_min`` comes after it)."""
+        if self.smoothing_length == 0.0:
+            return self.particles.void_fraction(self.eps_min)
+        if self._smoother is None or self._smoother.shape != self.grid.shape:
+            self._smoother = CellSmoother(self.grid, self.smoothing_length)
+        return np.clip(self._smoother(self.particles.void_fraction(0.0)), self.eps_min, 1.0)
 
     def substeps(self) -> int:
         """DEM steps in the next gas step: the case's coupling interval, or as many as the gas step's
@@ -252,7 +267,7 @@ class GasCoupling:
         dt_gas = n_sub * dem.dt
         volume = grid.cell_volume
         particles = self.particles
-        eps = particles.void_fraction(self.eps_min)
+        eps = self.void_fraction()
         particles.cells_to_particles(eps, self.eps_p)
         self._gas_velocity_at_particles(self.u_p)
         particles.drag_coefficients(self.law, self.eps_p, self.u_p, self.drag_diameter_factor, solver.rho_f,
@@ -368,7 +383,7 @@ class GasCoupling:
         if regrid and old_shape != self.grid.shape:
             new = self.grid
             old = Grid2D(old_shape[0], old_shape[1], new.lx, new.lz, new.depth)
-            gas = regrid_gas_state(gas, old, new, self.particles.void_fraction(self.eps_min))
+            gas = regrid_gas_state(gas, old, new, self.void_fraction())
             if not self.in_gas_step:  # (a step in progress ends on the old grid; its correction moves then)
                 correction_u, correction_w = _remap_faces(correction_u, correction_w, old, new)
         self.correction_u, self.correction_w = correction_u, correction_w

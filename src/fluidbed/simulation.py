@@ -80,7 +80,7 @@ class Simulation:
                                wall_friction=case.gas.wall_friction)
             self.coupling = GasCoupling(self.dem, self.grid, solver, case.gas.drag,
                                         scaled.drag_diameter / scaled.diameter, case.gas.eps_min,
-                                        case.gas.coupling_interval)
+                                        case.gas.coupling_interval, smoothing_length=case.gas.smoothing_length)
         self.time = 0.0
         self.n_advances = 0
         self.reporters: list = []

@@ -15,6 +15,7 @@ from .drag import (
 from .grid import Grid2D
 from .solver import GasSolver, GasSolverDivergence, face_void_fraction
 from .void_fraction import (
+    CellSmoother,
     interpolate_cells_to_particles,
     interpolate_faces_to_particles,
     particle_volume_to_grid,
@@ -24,6 +25,7 @@ from .void_fraction import (
 )
 
 __all__ = [
+    "CellSmoother",
     "DRAG_LAW_REGISTRY",
     "DRAG_LAWS",
     "DragLaw",

@@ -1,6 +1,7 @@
 """Particle <-> grid mapping: void fraction, interpolation, spreading (SI units).
 
-Everything is bilinear (cloud-in-cell) in the (x, z) plane; the y coordinate
+Everything is bilinear (cloud-in-cell) in the (x, z) plane (a cell field may then be smoothed over
+a length wider than a cell, :class:`CellSmoother`); the y coordinate
 (slab depth) is ignored because the grid has one cell across the depth. Three
 node sets exist (see grid.py): cell centres (x_centres, z_centres), x-faces
 (x_faces, z_centres) where u lives and z-faces (x_centres, z_faces) where w
@@ -24,7 +25,9 @@ two threads write the same memory (race-free), and the result depends on
 import math
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit, prange
+from scipy.sparse.linalg import splu
 
 from .grid import Grid2D
 
@@ -139,6 +142,46 @@ def void_fraction(pos, radius, grid: Grid2D, eps_min: float = 0.3, nchunks: int 
     """
     solids = particle_volume_to_grid(pos, radius, grid, nchunks)
     return np.clip(1.0 - solids / grid.cell_volume, eps_min, 1.0)
+
+
+class CellSmoother:
+    """The Helmholtz filter of a cell-centred field over a length ``length`` = L [m]: the field φ_s with
+
+        φ_s − L² ∇² φ_s = φ,
+
+    ∇² the five-point Laplacian of the cells with no flux through the walls. Its kernel on an unbounded
+    line is exp(−|x|/L) / (2L) (variance 2 L²); on the cells a unit value spreads as r^|i| with
+    r = exp(−a), cosh a = 1 + dx² / (2 L²). The rows and the columns of the operator sum to one, so
+    the filter keeps a uniform field, keeps the total Σ φ to round-off, and takes each φ_s as a
+    weighted mean of φ (values stay within those of φ). It is the smoothing that Lethe's CFD-DEM applies
+    to the void fraction (its "l2 smoothing length": a projection with an L² ∇² term and no-flux walls)
+    and, as a diffusion to a kernel of the same width, the filter of Capecelatro & Desjardins (2013,
+    J. Comput. Phys. 238, 1-31). The sparse LU is factorised once per grid and length.
+    """
+
+    def __init__(self, grid: Grid2D, length: float):
+        if not length > 0.0:
+            raise ValueError(f"smoothing length {length!r} m: must be > 0")
+        self.shape = grid.shape
+        self.length = float(length)
+        nx, nz = grid.nx, grid.nz
+        operator = sp.identity(nx * nz, format="csc")
+        for n, h, axis in ((nx, grid.dx, 0), (nz, grid.dz, 1)):
+            if n < 2:
+                continue
+            diag = np.full(n, 2.0)
+            diag[[0, -1]] = 1.0  # no flux through the walls
+            lap = sp.diags([-np.ones(n - 1), diag, -np.ones(n - 1)], [-1, 0, 1])
+            eye = sp.identity(nx if axis == 1 else nz)
+            term = sp.kron(lap, eye) if axis == 0 else sp.kron(eye, lap)  # C order: index i nz + k
+            operator = operator + (self.length / h) ** 2 * term
+        self._lu = splu(sp.csc_matrix(operator))
+
+    def __call__(self, field: np.ndarray) -> np.ndarray:
+        """φ_s of a field of the grid's shape (nx, nz)."""
+        field = np.asarray(field, dtype=np.float64)
+        _check_shape(field, self.shape, "field")
+        return self._lu.solve(field.ravel()).reshape(self.shape)
 
 
 def interpolate_cells_to_particles(field, pos, grid: Grid2D) -> np.ndarray:
