@@ -345,12 +345,23 @@ def synthetic_run(tmp_path):
                              "width, in m)"),
     ("--t-start", "nan", "--t-start = nan: out of range (allowed: a time >= 0, in s)"),
     ("--t-start", "2.5", "--t-start = 2.5 s: the run's frames end at t = 1.98 s (allowed: a time >= 0 and < 1.98 s)"),
+    ("--velocity-window", "0", "--velocity-window = 0: out of range (allowed: a whole number of gas frames >= 1)"),
 ])
 def test_analyze_options_are_checked_like_case_keys(synthetic_run, capsys, option, value, words):
     rc, out, err = cli(capsys, "analyze", synthetic_run, option, value)
     assert rc == 2 and out == ""
     assert_one_line(err, words)
     assert not (synthetic_run / "analysis").exists()  # nothing written
+
+
+def test_analyze_rise_velocity_by_the_papers_single_step_method(synthetic_run, capsys):
+    """--velocity-window 1: the centroid's displacement over the crossing's frame step; the disc rises at 1 m/s."""
+    for window in ("1", "3"):
+        rc, out, _ = cli(capsys, "analyze", synthetic_run, "--velocity-window", window, "--json")
+        summary = json.loads(out)
+        assert rc == 0 and summary["inputs"]["velocity_window"] == int(window)
+        assert summary["bubbles"]["count"] > 0
+        assert summary["bubbles"]["mean_rise_velocity"] == pytest.approx(1.0, rel=0.02)
 
 
 def test_analyze_defaults_follow_the_run_and_say_so(synthetic_run, capsys):

@@ -180,6 +180,16 @@ def test_analyze_only_on_a_synthetic_bed_of_known_bubbles(tmp_path, monkeypatch,
     assert "Made by `fluidbed validate paper " + " ".join(args[2:]) + "`" in readme
     assert "analysis/void_fraction_series.png" in readme and "| 16 | 4.64 |" in readme
     assert "mean bubble diameter" in capsys.readouterr().out
+    assert results["settings"]["velocity_window"] == 2 and "(`--velocity-window 2`; 1 is the paper's" in readme
+    # the paper's single-step centroid method: the bubbles rise at 1 m/s, measured either way
+    single = tmp_path / "single"
+    assert main([*args[:4], "-o", str(single), *args[6:], "--velocity-window", "1"]) == 0
+    one = json.loads((single / "results.json").read_text())
+    assert one["settings"]["velocity_window"] == 1
+    assert one["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.0, rel=0.1)
+    assert "over the one frame step of the crossing (the paper's method" in (single / "README.md").read_text()
+    assert main([*args, "--velocity-window", "0"]) == 2
+    assert "--velocity-window = 0: out of range (allowed: a whole number of gas frames >= 1)" in capsys.readouterr().err
 
     assert main(["validate", "paper", "--runs", str(run), "-o", str(out), "--analyze-only",
                  "--set", "contact.stiffness=1600"]) == 2

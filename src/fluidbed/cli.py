@@ -222,9 +222,9 @@ def cmd_analyze(args) -> int:
 
     run = Path(args.run)
     check_options(load_run(run, gas=False, particles=False), args.threshold, args.height, args.min_diameter,
-                  args.t_start, flags=True)
+                  args.t_start, flags=True, velocity_window=args.velocity_window)
     summary = analyze_run(run, threshold=args.threshold, height=args.height, min_diameter=args.min_diameter,
-                          t_start=args.t_start)
+                          t_start=args.t_start, velocity_window=args.velocity_window)
     if args.json:
         print(json.dumps(summary, indent=2))
         for warning in summary["warnings"]:
@@ -287,7 +287,7 @@ def cmd_validate_paper(args) -> int:
     t_start = T_START if args.t_start is None else args.t_start
     results = validate_paper(case, run_dir, out_dir, t_end=args.t_end, t_start=t_start, analyze_only=args.analyze_only,
                              overrides=args.set, command=command, progress=not args.quiet,
-                             sensitivity_runs=args.sensitivity)
+                             sensitivity_runs=args.sensitivity, velocity_window=args.velocity_window)
     run = results["run"]
     if run["stopped_by"]:
         print(f"fluidbed: stopped by a signal ({run['stopped_by']}) at t = {run['time']:.6g} s; run the same "
@@ -300,6 +300,13 @@ def cmd_validate_paper(args) -> int:
             error = "" if r["error_percent"] is None else f" ({r['error_percent']:+.1f} % vs {r['experiment']:g})"
             print(f"  eps >= {thr}: {r['label']:22s} {value} {r['unit']}{error}, n = {r['count']}")
     return EXIT_OK
+
+
+def _add_velocity_window_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--velocity-window", type=int, default=2, metavar="FRAMES",
+                   help="a bubble's rise velocity is the slope of its centroid height over this many gas frames "
+                        "on each side of its crossing (default 2; 1: the centroid's displacement over the one "
+                        "frame step of the crossing, the paper's method)")
 
 
 def _add_set_argument(p: argparse.ArgumentParser) -> None:
@@ -403,6 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "gas cells and 0.13 of the bed width, the paper's 0.13 m in its 1 m wide bed)")
     p.add_argument("--t-start", type=float, help="leave out the frames before this time [s] (default: the "
                    "start-up, until the pressure drop settles near the bed weight)")
+    _add_velocity_window_argument(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_analyze)
 
@@ -436,6 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable")
     v.add_argument("--device", choices=["cpu", "cuda"], help="where the particles are computed (a run can change "
                    "device when it is continued)")
+    _add_velocity_window_argument(v)
     v.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     v.set_defaults(func=cmd_validate_paper)
 

@@ -67,6 +67,10 @@ HEIGHT = 0.8
 MIN_DIAMETER = 0.13
 """The paper's size filter on bubbles crossing the measuring height [m]."""
 
+VELOCITY_WINDOW = 2
+"""Gas frames on each side of a crossing that a bubble's rise velocity is fitted over (the analysis default;
+1 is the paper's single-step centroid method)."""
+
 TRACER_DT = 6.0
 """Flow pattern (paper Fig. 5): tracers marked at T0 and shown at T0 + this [s]."""
 
@@ -211,7 +215,7 @@ def _bubble_row(analysis: dict) -> dict:
 
 def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path], out_dir: str | Path,
                 height: float = HEIGHT, min_diameter: float = MIN_DIAMETER,
-                settle: float = SENSITIVITY_SETTLE) -> dict:
+                settle: float = SENSITIVITY_SETTLE, velocity_window: int = VELOCITY_WINDOW) -> dict:
     """Bubble statistics of sensitivity runs: branches of the validation run (``fluidbed run --from RUN``).
 
     Each branch is analysed from ``settle`` [s] after its branch point to its end, and set beside the
@@ -237,7 +241,7 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
             analysis = analyze_run(branch, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
                                    u_mf=_real_umf(case), out_dir=out_dir / "sensitivity" / branch.name,
                                    extra_thresholds=THRESHOLDS[1:], t_start=t_branch + settle, figures=False,
-                                   movie=False)
+                                   movie=False, velocity_window=velocity_window)
         finally:
             lock.close()
         t_end = json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"]
@@ -253,7 +257,7 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
         analysis = analyze_run(run_dir, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
                                u_mf=_real_umf(case), out_dir=out_dir / "sensitivity" / "reference",
                                extra_thresholds=THRESHOLDS[1:], t_start=run_end - longest, figures=False,
-                               movie=False)
+                               movie=False, velocity_window=velocity_window)
         bed = analysis.get("bed") or {}
         reference = {"t_start": run_end - longest, "t_end": run_end, "bubbles": _bubble_row(analysis),
                      "pressure_drop": bed.get("mean_pressure_drop")}
@@ -264,18 +268,23 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
 def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: float | None = None,
                    t_start: float = T_START, analyze_only: bool = False, overrides: Sequence[str] = (),
                    command: str | None = None, progress: bool = True, height: float = HEIGHT,
-                   min_diameter: float = MIN_DIAMETER, sensitivity_runs: Sequence[str | Path] = ()) -> dict:
+                   min_diameter: float = MIN_DIAMETER, sensitivity_runs: Sequence[str | Path] = (),
+                   velocity_window: int = VELOCITY_WINDOW) -> dict:
     """Run (or continue) ``case`` in ``run_dir`` to ``t_end`` [s], analyse it and write the report to ``out_dir``.
 
     ``t_start`` [s]: the start-up transient left out of the analysis; ``analyze_only``: no run, the
     folder is analysed as it is (it must hold the same case and no process may be working in it);
     ``overrides``: the ``--set`` settings, for the report; ``height`` [m] and ``min_diameter`` [m]: the
     bubble measuring height and size filter (the paper's by default); ``sensitivity_runs``: branches of the
-    run (:func:`sensitivity`), reported beside it. Returns the results (as in
+    run (:func:`sensitivity`), reported beside it; ``velocity_window``: gas frames on each side of a crossing
+    that a rise velocity is fitted over (1: the paper's single-step centroid method). Returns the results (as in
     results.json); when a signal stopped the run, only {"run": ...} with its ``stopped_by``, and no report.
     """
     if not (math.isfinite(t_start) and t_start >= 0.0):
         raise CaseError(f"--t-start = {t_start}: out of range (allowed: a number >= 0, in s)")
+    if isinstance(velocity_window, bool) or not isinstance(velocity_window, int) or velocity_window < 1:
+        raise CaseError(f"--velocity-window = {velocity_window}: out of range (allowed: a whole number of gas "
+                        "frames >= 1)")
     if analyze_only and t_end is not None:
         raise CaseError("--t-end cannot be given with --analyze-only (nothing is run)")
     run_dir, out_dir = Path(run_dir), Path(out_dir)
@@ -299,7 +308,7 @@ def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: 
     try:
         analysis = analyze_run(run_dir, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
                                u_mf=_real_umf(case), out_dir=out_dir / "analysis", extra_thresholds=THRESHOLDS[1:],
-                               t_start=t_start, tracer_dt=TRACER_DT, movie=False)
+                               t_start=t_start, tracer_dt=TRACER_DT, movie=False, velocity_window=velocity_window)
     finally:
         lock.close()
     cost = measured_cost((run_dir / "log.txt").read_text(encoding="utf-8"))
@@ -313,6 +322,7 @@ def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: 
         "run_dir": str(run_dir), "run": run,
         "t_end": None if analyze_only else case.time.t_end if t_end is None else t_end,
         "settings": {"t_start": t_start, "height": height, "min_diameter": min_diameter,
+                     "velocity_window": velocity_window,
                      "thresholds": list(THRESHOLDS), "tolerance": TOLERANCE, "tracer_dt": TRACER_DT,
                      "dem_throughput": DEM_THROUGHPUT},
         "case": _case_info(case, run_summary, overrides),
@@ -327,7 +337,8 @@ def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: 
         "analysis_notes": analysis["notes"],
     }
     if sensitivity_runs:
-        results["sensitivity"] = sensitivity(case, run_dir, sensitivity_runs, out_dir, height, min_diameter)
+        results["sensitivity"] = sensitivity(case, run_dir, sensitivity_runs, out_dir, height, min_diameter,
+                                             velocity_window=velocity_window)
     write_report(results, out_dir)
     return results
 
@@ -441,8 +452,13 @@ def _readme(results: dict) -> str:
             f"{b['count']} of {b['n_crossings_all']} crossings pass the size filter in {b['duration']:.4g} s "
             f"over a width of {b['bed_width']:g} m")
         lines += [f"ε ≥ {thr} ({span}):", "", *_table3_lines(rows), ""]
+    window = s.get("velocity_window", VELOCITY_WINDOW)
     lines += [
-        "Standard errors: s/√n for the means, √n/(T W) for the frequency (Poisson).",
+        "Standard errors: s/√n for the means, √n/(T W) for the frequency (Poisson). Rise velocity: "
+        + ("the centroid's displacement over the one frame step of the crossing (the paper's method, "
+           "`--velocity-window 1`)." if window == 1 else
+           f"the slope of the centroid's height over {window} gas frames on each side of the crossing "
+           f"(`--velocity-window {window}`; 1 is the paper's single-step method)."),
         "",
         "## Cross-checks",
         "",

@@ -155,15 +155,17 @@ def default_min_diameter(run) -> tuple[float | None, str]:
     return width, f"{MIN_DIAMETER_WIDTH_FRACTION:g} of the bed width {run.lx:.3g} m"
 
 
-_FLAGS = {"threshold": "--threshold", "height": "--height", "min_diameter": "--min-diameter", "t_start": "--t-start"}
+_FLAGS = {"threshold": "--threshold", "height": "--height", "min_diameter": "--min-diameter", "t_start": "--t-start",
+          "velocity_window": "--velocity-window"}
 
 
 def check_options(run, threshold: float, height: float | None, min_diameter: float | None,
-                  t_start: float | None, flags: bool = False) -> None:
+                  t_start: float | None, flags: bool = False, velocity_window: int = 2) -> None:
     """Raise CaseError, one line per bad option naming it, its value and the allowed range, for analysis
     options that do not fit the run (a :class:`~fluidbed.analysis.data.RunData`): a threshold outside
     (0, 1), a measuring height outside (0, domain height), a size filter outside [0, bed width], a start
-    time outside [0, the last frame). ``flags`` names them as the command line does (``--min-diameter``)."""
+    time outside [0, the last frame), a velocity window that is not a whole number of frames >= 1.
+    ``flags`` names them as the command line does (``--min-diameter``)."""
     from ..case import CaseError
 
     def name(key):
@@ -193,6 +195,9 @@ def check_options(run, threshold: float, height: float | None, min_diameter: flo
         elif last is not None and t_start >= last:
             problems.append(f"{name('t_start')} = {t_start:g} s: the run's frames end at t = {last:.6g} s "
                             f"(allowed: a time >= 0 and < {last:.6g} s)")
+    if isinstance(velocity_window, bool) or not isinstance(velocity_window, int) or velocity_window < 1:
+        problems.append(f"{name('velocity_window')} = {velocity_window}: out of range (allowed: a whole number of "
+                        "gas frames >= 1)")
     if problems:
         raise CaseError("\n".join(problems))
 
@@ -248,7 +253,7 @@ def analyze_run(
         height, chosen["height"] = default_height(run)
     if min_diameter is None:
         min_diameter, chosen["min_diameter"] = default_min_diameter(run)
-    check_options(run, threshold, height, min_diameter, t_start)
+    check_options(run, threshold, height, min_diameter, t_start, velocity_window=velocity_window)
     for thr in extra_thresholds:
         check_options(run, thr, None, None, None)
     have_gas = run.gas_time is not None and run.gas_time.size > 0 and run.x_c is not None and run.z_c is not None
