@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from .dem.fill import lattice_fill, settle
-from .dem.system import DEMSystem
+from .device import make_device
 from .similarity import PACKING_FRACTION, ScaledCase, contact_parameters
 
-__all__ = ["PackedBed", "create_bed", "dem_system_class", "bed_cache_dir", "fill_count", "HEIGHT_MODE_EXTRA"]
+__all__ = ["PackedBed", "create_bed", "bed_cache_dir", "fill_count", "HEIGHT_MODE_EXTRA"]
 
 
 @dataclass
@@ -33,19 +33,6 @@ class PackedBed:
     @property
     def n(self) -> int:
         return self.pos.shape[0]
-
-
-def dem_system_class(device: str) -> type[DEMSystem]:
-    """The DEM engine of a device: :class:`DEMSystem` ("cpu") or :class:`fluidbed.cuda.dem.CudaDEMSystem`
-    ("cuda"; raises :class:`fluidbed.cuda.CudaUnavailable` without a usable GPU)."""
-    if device == "cuda":
-        from .cuda import check_available
-
-        check_available()
-        from .cuda.dem import CudaDEMSystem
-
-        return CudaDEMSystem
-    return DEMSystem
 
 
 def bed_cache_dir() -> Path:
@@ -114,7 +101,7 @@ def create_bed(scaled: ScaledCase, use_cache: bool = True, progress=None) -> Pac
     radius = _radii(scaled, n, rng)
     pos = lattice_fill(box, n, 2.0 * radius.max(), rng)
     contact = contact_parameters(scaled.case)
-    engine = dem_system_class(case.device)
+    engine = make_device(case.device).dem_system_class()
     system = engine(box, pos, radius, case.particles.density, contact=contact, dt=scaled.dt)
     first = max(case.time.settle_time, 0.05)
     stages = "" if scaled.bed_height is None else "stage 1 of 2, "

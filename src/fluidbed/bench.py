@@ -27,6 +27,7 @@ from .bed import PackedBed, bed_cache_dir
 from .case import Case, CaseError, case_from_dict
 from .dem.fill import lattice_fill, settle
 from .dem.system import ContactParameters, DEMSystem
+from .device import make_device
 from .io.checkpoint import read_checkpoint, write_checkpoint
 from .machine import load_average, machine_info
 from .similarity import scale
@@ -87,14 +88,8 @@ def bench_dem(n: int = 100_000, steps: int = 500, progress: bool = False, device
         problems.append(f"--steps = {steps}: out of range (allowed: an integer >= 1 and <= {MAX_STEPS:,})")
     if problems:
         raise CaseError("\n".join(problems))
-    system_class = DEMSystem
-    where = f"{numba.get_num_threads()} threads"
-    if device == "cuda":
-        from .cuda import check_available
-        from .cuda.dem import CudaDEMSystem
-
-        where = check_available()
-        system_class = CudaDEMSystem
+    engine = make_device(device)
+    system_class, where = engine.dem_system_class(), engine.describe()
     pos = _settled_bed(n, progress)
     system = system_class(np.array(BENCH_BOX), pos, 0.5 * BENCH_D, BENCH_RHO, contact=ContactParameters(),
                           skin=BENCH_SKIN, dt=BENCH_DT)

@@ -23,6 +23,7 @@ from pathlib import Path
 from .bed import HEIGHT_MODE_EXTRA, fill_count
 from .case import Case, CaseError
 from .dem.fill import LATTICE_JITTER, LATTICE_SPACING, lattice_columns, lattice_height
+from .device import make_device
 from .gas.grid import Grid2D
 from .gas.solver import GasSolver, GasSolverDivergence
 from .io.checkpoint import CheckpointError
@@ -226,10 +227,7 @@ def preflight(case: Case, K: float | None = None):
     """
     from .similarity import scale
 
-    if case.device == "cuda":
-        from .cuda import check_available
-
-        check_available()
+    make_device(case.device)  # CudaUnavailable where the case asks for a GPU that cannot run
 
     try:
         scaled = scale(case, K=K)

@@ -24,15 +24,14 @@ then in progress (:attr:`GasCoupling.in_gas_step`), and what it needs is part of
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
-from numba import njit, prange
 
 from .dem.system import DEMSystem
-from .gas.drag import drag_coefficient_per_volume, drag_law_code
+from .gas.drag import drag_law_code
 from .gas.grid import Grid2D, interpolate_on_grid, sum_to_nearest
+from .gas.particle_forces import apply_gas_forces, particle_drag_coefficients
 from .gas.solver import GasSolver, face_void_fraction
 from .gas.void_fraction import (
     CellSmoother,
@@ -45,59 +44,7 @@ from .gas.void_fraction import (
 GAS_CFL = 0.5
 """Fraction of the explicit gas step's monotonicity bound that a gas step takes (see GasSolver.max_stable_dt)."""
 
-__all__ = ["GasCoupling", "GAS_CFL", "CpuParticles", "particle_drag_coefficient", "particle_drag_coefficients",
-           "gas_force", "apply_gas_forces"]
-
-
-@njit(cache=True, inline="always")
-def particle_drag_coefficient(i, law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu):
-    """c_i = beta(eps, |u - v|, d_drag)/(1 - eps) V_p,i [kg/s] of particle i (paper eq. 10 without the (u - v)).
-
-    u_p (N, 2) is the gas velocity (x, z) at the particle; the slip uses the x and z
-    components (the 2-D gas has no y velocity, so the particle's y velocity counts as slip too).
-    ``drag_diameter_factor`` = d_drag / d (1 for the paper's law, 1/K for coarse graining).
-    Shared by the CPU loop and the GPU kernel.
-    """
-    sx = u_p[i, 0] - vel[i, 0]
-    sy = -vel[i, 1]
-    sz = u_p[i, 1] - vel[i, 2]
-    slip = math.sqrt(sx * sx + sy * sy + sz * sz)
-    r = radius[i]
-    volume = 4.0 / 3.0 * math.pi * r * r * r
-    d_drag = 2.0 * r * drag_diameter_factor
-    return drag_coefficient_per_volume(law_code, eps_p[i], slip, d_drag, rho_f, mu) * volume
-
-
-@njit(parallel=True, cache=True)
-def particle_drag_coefficients(law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu, out):
-    """:func:`particle_drag_coefficient` of every particle into ``out`` [kg/s]."""
-    for i in prange(eps_p.shape[0]):
-        out[i] = particle_drag_coefficient(i, law_code, eps_p, u_p, vel, radius, drag_diameter_factor, rho_f, mu)
-
-
-@njit(cache=True, inline="always")
-def gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse):
-    """F_i = c_i (u_p - v_i) + F_p,i into ``external_force[i]``; the drag part times dt added to ``impulse[i]``.
-
-    Force [N], impulse [N s]. The gas has no y velocity: the y drag is -c_i v_y. Shared by both backends.
-    """
-    c = coef[i]
-    fx = c * (u_p[i, 0] - vel[i, 0])
-    fy = -c * vel[i, 1]
-    fz = c * (u_p[i, 1] - vel[i, 2])
-    external_force[i, 0] = fx + pressure_force[i, 0]
-    external_force[i, 1] = fy
-    external_force[i, 2] = fz + pressure_force[i, 1]
-    impulse[i, 0] += fx * dt
-    impulse[i, 1] += fy * dt
-    impulse[i, 2] += fz * dt
-
-
-@njit(parallel=True, cache=True)
-def apply_gas_forces(coef, u_p, pressure_force, vel, dt, external_force, impulse):
-    """:func:`gas_force` for every particle."""
-    for i in prange(coef.shape[0]):
-        gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse)
+__all__ = ["GasCoupling", "GAS_CFL", "CpuParticles"]
 
 
 class CpuParticles:
@@ -169,12 +116,14 @@ class GasCoupling:
     Parameters: the DEM system, the gas grid, the gas solver, the drag law name, the
     diameter ratio d_drag/d, the void-fraction floor, the number of DEM steps per gas
     step (0: from the gas step's stability bound at ``GAS_CFL``, at most ``max_substeps``),
-    and the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is).
+    the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is), and the particle
+    side of the coupling (the device's, :meth:`fluidbed.device.Device.particles`; default
+    :class:`CpuParticles`).
     """
 
     def __init__(self, dem: DEMSystem, grid: Grid2D, solver: GasSolver, drag: str,
                  drag_diameter_factor: float, eps_min: float, coupling_interval: int = 0,
-                 max_substeps: int = 100, smoothing_length: float = 0.0):
+                 max_substeps: int = 100, smoothing_length: float = 0.0, particles=None):
         self.dem = dem
         self.grid = grid
         self.solver = solver
@@ -186,12 +135,7 @@ class GasCoupling:
         self.smoothing_length = float(smoothing_length)
         self._smoother = None
         n = dem.n
-        if dem.device == "cuda":
-            from .cuda.coupling import CudaParticles
-
-            self.particles = CudaParticles(dem, grid)
-        else:
-            self.particles = CpuParticles(dem, grid)
+        self.particles = CpuParticles(dem, grid) if particles is None else particles
         self.coef = self.particles.array("drag_coefficient", (n,))
         self.eps_p = self.particles.array("void_fraction", (n,))
         self.u_p = self.particles.array("gas_velocity", (n, 2))

@@ -31,8 +31,9 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import __version__
-from .bed import PackedBed, create_bed, dem_system_class
+from .bed import PackedBed, create_bed
 from .coupling import GasCoupling
+from .device import make_device
 from .gas.grid import Grid2D
 from .gas.solver import GasSolver, GasSolverDivergence
 from .io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
@@ -68,8 +69,9 @@ class Simulation:
         if bed is None:
             bed = create_bed(scaled, use_cache=use_cache, progress=progress)
         self.box = np.array([case.domain.lx, case.domain.ly, case.domain.lz])
-        self.dem = dem_system_class(case.device)(self.box, bed.pos, bed.radius, case.particles.density,
-                                                 contact=contact_parameters(scaled.case), dt=scaled.dt)
+        self.device = make_device(case.device)
+        self.dem = self.device.dem_system_class()(self.box, bed.pos, bed.radius, case.particles.density,
+                                                  contact=contact_parameters(scaled.case), dt=scaled.dt)
         self.grid = None
         self.coupling = None
         if case.gas.enabled:
@@ -80,7 +82,8 @@ class Simulation:
                                wall_friction=case.gas.wall_friction)
             self.coupling = GasCoupling(self.dem, self.grid, solver, case.gas.drag,
                                         scaled.drag_diameter / scaled.diameter, case.gas.eps_min,
-                                        case.gas.coupling_interval, smoothing_length=case.gas.smoothing_length)
+                                        case.gas.coupling_interval, smoothing_length=case.gas.smoothing_length,
+                                        particles=self.device.particles(self.dem, self.grid))
         self.time = 0.0
         self.n_advances = 0
         self.reporters: list = []

@@ -6,7 +6,8 @@ once per gas step — a few thousand cells, against the particles' hundreds of t
 Interpolation uses the CPU's cloud-in-cell weights (:func:`fluidbed.gas.void_fraction._linear_weights`);
 spreading adds them with atomics, so its sums agree with the CPU's to round-off (the order of
 the additions differs). Drag and the gas force on a particle are the shared functions
-:func:`fluidbed.coupling.particle_drag_coefficient` and :func:`fluidbed.coupling.gas_force`.
+:func:`fluidbed.gas.particle_forces.particle_drag_coefficient` and
+:func:`fluidbed.gas.particle_forces.gas_force`.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ import math
 import numpy as np
 from numba import cuda
 
-from ..coupling import gas_force, particle_drag_coefficient
 from ..gas.grid import Grid2D
+from ..gas.particle_forces import gas_force, particle_drag_coefficient
 from ..gas.void_fraction import _CELLS, _U_FACES, _W_FACES, _linear_weights
 from .dem import CudaDEMSystem, device_function, launch
 
