@@ -207,14 +207,22 @@ def test_analyze_run_end_to_end(tmp_path):
     assert "0.163" not in text and "paper" not in text  # the paper's Table 3 belongs to the paper's case
 
 
-def test_the_paper_columns_only_for_the_paper_case_at_its_height_and_filter(tmp_path):
+def test_the_paper_columns_only_for_the_paper_case_at_its_height_and_filter(tmp_path, capsys):
+    """The analysis knows no study: the paper's Table 3 comes from the paper study (paper_reference), which
+    fluidbed analyze passes in, and only for the paper's case at its measuring height and size filter."""
+    from fluidbed.cli import main
+    from fluidbed.validate_paper import paper_reference
+
     _synthetic_run(tmp_path / "run", with_particles=False, name="paper_pseudo2d")
     kw = dict(figures=False, movie=False, extra_thresholds=())
-    paper = analyze_run(tmp_path / "run", height=0.8, min_diameter=0.13, **kw)
+    paper = analyze_run(tmp_path / "run", height=0.8, min_diameter=0.13, reference=paper_reference, **kw)
     text = format_summary_table(paper)
     assert "paper K=16" in text and "0.163" in text and "1.09" in text and "2.5" in text
+    assert "0.163" not in format_summary_table(analyze_run(tmp_path / "run", height=0.8, min_diameter=0.13, **kw))
     for other in (dict(height=0.7, min_diameter=0.13), dict(height=0.8)):  # the default filter: 0.078 m here
-        assert "paper_table3" not in analyze_run(tmp_path / "run", **other, **kw)
+        assert analyze_run(tmp_path / "run", reference=paper_reference, **other, **kw)["reference"] is None
+    assert main(["analyze", str(tmp_path / "run"), "--height", "0.8", "--min-diameter", "0.13"]) == 0
+    assert "paper K=16" in capsys.readouterr().out
 
 
 def test_analyze_run_without_bed_group_uses_fields(tmp_path):

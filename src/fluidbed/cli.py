@@ -219,12 +219,13 @@ def _print_result(result: dict, as_json: bool) -> None:
 def cmd_analyze(args) -> int:
     from .analysis.data import load_run
     from .analysis.report import analyze_run, check_options, format_summary_table
+    from .validate_paper import paper_reference
 
     run = Path(args.run)
     check_options(load_run(run, gas=False, particles=False), args.threshold, args.height, args.min_diameter,
                   args.t_start, flags=True, velocity_window=args.velocity_window)
     summary = analyze_run(run, threshold=args.threshold, height=args.height, min_diameter=args.min_diameter,
-                          t_start=args.t_start, velocity_window=args.velocity_window)
+                          t_start=args.t_start, velocity_window=args.velocity_window, reference=paper_reference)
     if args.json:
         print(json.dumps(summary, indent=2))
         for warning in summary["warnings"]:

@@ -26,7 +26,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from .analysis.report import PAPER_TABLE3, analyze_run
+from .analysis.report import analyze_run
 from .case import Case, CaseError
 from .correlations import G, bubble_diameter_darton, umf_wen_yu
 from .runner import FRAMES, _lock, branch_origin, check_run_case, ensure_run, measured_cost
@@ -47,6 +47,8 @@ __all__ = [
     "SENSITIVITY_SETTLE",
     "sensitivity",
     "THRESHOLDS",
+    "PAPER_TABLE3",
+    "paper_reference",
 ]
 
 CASE_NAME = "paper_pseudo2d"
@@ -54,6 +56,15 @@ CASE_NAME = "paper_pseudo2d"
 
 TOLERANCE = 0.15
 """Acceptance: a Table 3 quantity within this fraction of the experiment."""
+
+PAPER_TABLE3 = {
+    "mean_diameter": {"experiment": 0.163, "K=4": 0.152, "K=16": 0.148},
+    "mean_rise_velocity": {"experiment": 1.09, "K=4": 1.15, "K=16": 1.24},
+    "frequency": {"experiment": 2.5, "K=4": 2.62, "K=16": 2.75},
+    "consistency_ratio": {"experiment": 0.2},
+}
+"""The paper's Table 3: bubbles crossing 0.8 m with D_b >= 0.13 m, the experiment and its simulations at
+K = 4 and 16 (and the experiment's consistency number f_b (pi D_b^2/4) / (U0 - U_mf))."""
 
 T_START = 5.0
 """Default start-up transient left out of the analysis [s]."""
@@ -95,6 +106,14 @@ _FIGURES = {
 
 # ---------------------------------------------------------------------------- the run
 # ---------------------------------------------------------------------------- the tables
+def paper_reference(case_name: str | None, height: float, min_diameter: float) -> dict | None:
+    """The paper's Table 3 for :func:`fluidbed.analysis.report.analyze_run`'s ``reference``: for the
+    paper's case (``CASE_NAME``) analysed at the paper's height and size filter, else None."""
+    if case_name != CASE_NAME or not (math.isclose(height, HEIGHT) and math.isclose(min_diameter, MIN_DIAMETER)):
+        return None
+    return {"columns": {"experiment": "exp.", "K=4": "paper K=4", "K=16": "paper K=16"}, "values": PAPER_TABLE3}
+
+
 def table2(case: Case, K_run: float, wall_per_simulated_s: float | None = None) -> list[dict]:
     """Table 2 of fluidbed: ``case`` at K = 1, 4, 8, 16, 32 and ``K_run``: counts, step and cost.
 

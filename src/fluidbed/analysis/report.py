@@ -10,7 +10,7 @@ runs need not fit in memory), writes into ``RUN/analysis/`` (or ``out_dir``)::
     *.png, movie.mp4 (or movie.gif)
 
 and returns the summary. :func:`format_summary_table` turns it into text for
-the terminal (next to the paper's Table 3 for the paper's case).
+the terminal (next to a study's reference numbers when the caller gives them: ``reference``).
 
 The defaults follow the run: the measuring height is 0.8 of the static bed height
 (the paper's 0.8 m in its 1 m bed), the size filter the larger of three gas cells
@@ -45,7 +45,7 @@ from .statistics import CROSSING_COLUMNS, bubble_crossings, bubble_statistics
 from .tracking import TRACK_COLUMNS, BubbleTracker
 
 __all__ = ["analyze_run", "format_summary_table", "check_options", "default_height", "default_min_diameter",
-           "PAPER_TABLE3", "PAPER_CASE", "resolve_u_mf", "MEASURING_HEIGHT_FRACTION", "MIN_BUBBLE_CELLS",
+           "resolve_u_mf", "MEASURING_HEIGHT_FRACTION", "MIN_BUBBLE_CELLS",
            "MIN_DIAMETER_WIDTH_FRACTION"]
 
 MEASURING_HEIGHT_FRACTION = 0.8
@@ -57,18 +57,6 @@ one is an outline of a few cells, at the grid's resolution."""
 
 MIN_DIAMETER_WIDTH_FRACTION = 0.13
 """Default size filter, at least: this fraction of the bed width (the paper's 0.13 m in its 1 m wide bed)."""
-
-PAPER_CASE = "paper_pseudo2d"
-"""The embedded case of the paper's bed, the only one shown beside :data:`PAPER_TABLE3`."""
-
-# the paper's Table 3: bubbles at 0.8 m with D_b >= 0.13 m
-PAPER_TABLE3 = {
-    "mean_diameter": {"experiment": 0.163, "K=4": 0.152, "K=16": 0.148},
-    "mean_rise_velocity": {"experiment": 1.09, "K=4": 1.15, "K=16": 1.24},
-    "frequency": {"experiment": 2.5, "K=4": 2.62, "K=16": 2.75},
-    "consistency_ratio": {"experiment": 0.2},
-}
-
 
 def resolve_u_mf(case: dict | None, u_mf: float | None = None) -> tuple[float | None, str]:
     """U_mf [m/s] and where it came from: the argument, ``gas.u_mf`` in the case, or Wen–Yu
@@ -230,6 +218,7 @@ def analyze_run(
     max_particle_frames: int = 200,
     figures: bool = True,
     movie: bool = True,
+    reference=None,
 ) -> dict:
     """Analyse one run folder; returns the summary dict (also written to summary.json).
 
@@ -242,7 +231,10 @@ def analyze_run(
     ``t_start`` [s] are left out everywhere; by default the start-up is (the frames before
     ΔP of the ``/bed`` series settles near the bed weight, :func:`fluidbed.analysis.flow.startup_end`).
     ``u0`` defaults to case ``gas.u0``; ``u_mf`` to :func:`resolve_u_mf`.
-    Particle fields use at most ``max_particle_frames`` evenly strided frames.
+    Particle fields use at most ``max_particle_frames`` evenly strided frames. ``reference``: a study's
+    published numbers to show beside the bubble statistics, a function of (case name, height [m], size
+    filter [m]) that returns {"columns": {key: heading}, "values": {quantity: {key: value}}} or None
+    (the paper study's :func:`fluidbed.validate_paper.paper_reference`); the analysis itself knows no study.
     Options that do not fit the run raise CaseError (:func:`check_options`) before anything is written.
     """
     run = load_run(run_dir, gas=False, particles=False)
@@ -295,6 +287,7 @@ def analyze_run(
                  "dx": run.dx, "dz": run.dz, "lx": run.lx, "lz": run.lz, "depth": run.depth},
         "bubbles": None,
         "bubbles_other_thresholds": {},
+        "reference": None,
         "bed": None,
         "tracers": None,
         "files": {},
@@ -396,9 +389,8 @@ def analyze_run(
 
     if signals is not None and signals.time.size:
         summary["bed"] = signals.to_dict()
-    if summary["bubbles"] is not None and case_name == PAPER_CASE and math.isclose(height, 0.8) \
-            and math.isclose(min_diameter, 0.13):
-        summary["paper_table3"] = PAPER_TABLE3
+    if summary["bubbles"] is not None and reference is not None:
+        summary["reference"] = reference(case_name, height, min_diameter)
 
     # ------------------------------------------------------------------ particles
     tracers = pfields = None
@@ -519,12 +511,12 @@ def _fmt(v, se=None, digits=3, fixed: int | None = None) -> str:
 
 
 def format_summary_table(summary: dict) -> str:
-    """Plain-text table of the summary (with the paper's Table 3 alongside for the paper's case at its
-    measuring height and size filter)."""
+    """Plain-text table of the summary, with the study's reference numbers alongside where the summary has
+    them (:func:`analyze_run`'s ``reference``)."""
     lines = [f"fluidbed analysis of {summary.get('run', '?')}"]
     b = summary.get("bubbles")
     inp = summary.get("inputs", {})
-    paper = summary.get("paper_table3")
+    reference = summary.get("reference") or {"columns": {}, "values": {}}
     for key, how in (inp.get("defaults") or {}).items():
         lines.append(f"{key.replace('_', ' ')} {inp[key]:.3g} m by default: {how}")
     if b:
@@ -533,9 +525,8 @@ def format_summary_table(summary: dict) -> str:
             f"D_b >= {b['min_diameter']:.3g} m; T = {b['duration']:.2f} s, W = {b['bed_width']:.3g} m; "
             f"{b['count']} of {b['n_crossings_all']} crossings pass the size filter"
         )
-        refs = ("experiment", "K=4", "K=16") if paper else ()
-        hdr = f"  {'quantity':<30}{'value ± se':>18}{'n':>6}" + "".join(
-            f"{'exp.' if k == 'experiment' else 'paper ' + k:>12}" for k in refs)
+        refs = reference["columns"]
+        hdr = f"  {'quantity':<30}{'value ± se':>18}{'n':>6}" + "".join(f"{heading:>12}" for heading in refs.values())
         lines += [hdr, "  " + "-" * (len(hdr) - 2)]
         rows = [
             ("mean bubble diameter [m]", "mean_diameter", b["mean_diameter"], b["mean_diameter_se"], 3),
@@ -546,7 +537,7 @@ def format_summary_table(summary: dict) -> str:
              b.get("consistency_ratio_se"), 2),
         ]
         for label, key, v, se, dec in rows:
-            ref = (paper or {}).get(key, {})
+            ref = reference["values"].get(key, {})
             cells = "".join(f"{_fmt(ref.get(k)):>12}" for k in refs)
             lines.append(f"  {label:<30}{_fmt(v, se, fixed=dec):>18}{b['count']:>6}{cells}")
         if b.get("consistency_ratio") is None:
