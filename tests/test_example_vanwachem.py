@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from fluidbed.case import case_from_dict, load_case
+from fluidbed.runner import branch_run
 
 DRIVER = Path(__file__).resolve().parents[1] / "examples" / "validation" / "vanwachem" / "run.py"
 
@@ -59,6 +60,11 @@ def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, 
     assert "**A short run: simulated to t = 0.4 s" in text and "| dominant frequency of the pressure at 45 mm" in text
     assert all((out / f).stat().st_size > 1000 for f in r["figures"])
     assert json.loads((out / "results.json").read_text(encoding="utf-8"))["analysis"]["pressure_std"] == a["pressure_std"]
+    # a branch from the 0.4 s checkpoint goes on beside the run, which is then continued to the same end
+    data = json.loads(case.model_dump_json())
+    data["contact"]["rolling_friction"] = 0.025
+    rolling = tmp_path / "rolling"
+    branch_run(run, case_from_dict(data), rolling, t_end=0.5, progress=False, figures=False)
     # the same call continues the run; --analyze-only gives the same numbers
     longer = vw.study(case, run, out, t_end=0.5, t_start=0.2, progress=False)
     assert longer["run"]["action"] == "resumed" and longer["analysis"]["t_end"] == pytest.approx(0.5, abs=1e-3)
@@ -71,6 +77,16 @@ def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, 
     row = both["sensitivity"][0]
     assert row["kind"] == "fresh run" and row["changes"] == "contact.stiffness = 400.0"
     assert "| `" + str(stiff) + "` | contact.stiffness = 400.0 |" in (out / "README.md").read_text(encoding="utf-8")
+    # the branch beside the run's own numbers over the same window (its branch point + SETTLE to the end)
+    monkeypatch.setattr(vw, "SETTLE", 0.05)
+    beside = vw.study(case, run, out, t_start=0.2, analyze_only=True, sensitivity=[str(rolling)])
+    (branch,), (same,) = beside["sensitivity"], beside["same_window"]
+    assert branch["kind"].startswith("branch of") and branch["changes"] == "contact.rolling_friction 0.0 -> 0.025"
+    assert same["t_start"] == branch["t_start"] == pytest.approx(0.45, abs=1e-3)
+    assert same["t_end"] == branch["t_end"] == pytest.approx(0.5, abs=1e-3)
+    assert "| — (this study's run, the branches' window) | 0.45–0.5 |" in (out / "README.md").read_text(encoding="utf-8")
+    assert same["pressure_std"] == vw.study(case, run, tmp_path / "window", t_start=same["t_start"],
+                                            analyze_only=True)["analysis"]["pressure_std"]
     # another case in the study's folder is refused, naming the key
     with pytest.raises(ValueError, match="contact.stiffness"):
         vw.study(changed, run, out, analyze_only=True)

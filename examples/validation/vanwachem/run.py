@@ -142,6 +142,21 @@ def other_run(case, path: Path, t_start: float) -> dict:
             "wall_per_simulated_s": cost["wall_per_simulated_s"]}
 
 
+def same_window(run_dir: Path, analysis: dict, rows: list[dict], cost: dict) -> list[dict]:
+    """This study's run over each window of its branches that ends where the run ends (the branches went
+    on beside it from one of its checkpoints): the same developed bed, over the same time, without the
+    change."""
+    starts = sorted({round(b["t_start"], 6) for b in rows
+                     if b["kind"].startswith("branch") and abs(b["t_end"] - analysis["t_end"]) < 1e-3})
+    out = []
+    for start in starts:
+        row = analyse(run_dir, start)
+        row.pop("_series")
+        out.append({"run": str(run_dir), "kind": "this run", "changes": "— (this study's run, the branches' window)",
+                    **row, "wall_per_simulated_s": cost["wall_per_simulated_s"]})
+    return out
+
+
 # ------------------------------------------------------------------------------------- the figures
 def _figure(rows: int) -> tuple[Figure, list]:
     fig = Figure(figsize=(8.0, 2.6 * rows + 0.4), dpi=100, layout="constrained")
@@ -271,11 +286,12 @@ def readme(r: dict) -> str:
     if r["sensitivity"]:
         lines += ["## Sensitivity: one change at a time", "",
                   f"Branches are analysed from {SETTLE:g} s after their branch point, fresh runs from "
-                  f"{r['settings']['t_start']:g} s.", "",
+                  f"{r['settings']['t_start']:g} s; branches that went on beside this run to its end are set beside "
+                  "this run over the same window.", "",
                   "| run | changes | window [s] | f(p 45 mm) [Hz] | std p [Pa] | mean H [m] | f(H) [Hz] | ΔP / weight "
                   "| wall s / simulated s |", "|---|---|---|---|---|---|---|---|---|"]
         for b in [{"run": r["run_dir"], "changes": "— (this study's run)", "wall_per_simulated_s":
-                   r["cost"]["wall_per_simulated_s"], **a}, *r["sensitivity"]]:
+                   r["cost"]["wall_per_simulated_s"], **a}, *r["same_window"], *r["sensitivity"]]:
             lines.append(
                 f"| `{b['run']}` | {b['changes']} | {b['t_start']:.4g}–{b['t_end']:.4g} "
                 f"| {_num(b['pressure_frequency'], '.3g')} | {b['pressure_std']:.3g} | {b['mean_bed_height']:.3f} "
@@ -329,6 +345,7 @@ def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_star
         "sensitivity": [other_run(case, Path(b), t_start) for b in sensitivity],
         "figures": figures(series, out_dir),
     }
+    results["same_window"] = same_window(run_dir, analysis, results["sensitivity"], results["cost"])
     if (out_dir / "discussion.md").exists():
         results["discussion"] = (out_dir / "discussion.md").read_text(encoding="utf-8")
     (out_dir / "README.md").write_text(readme(results), encoding="utf-8")
