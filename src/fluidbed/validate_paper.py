@@ -26,7 +26,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from .analysis.report import analyze_run
+from .analysis.report import analyze_run, velocity_window_problem
 from .case import Case, CaseError
 from .correlations import G, bubble_diameter_darton, umf_wen_yu
 from .runner import FRAMES, _lock, branch_origin, check_run_case, ensure_run, measured_cost
@@ -301,9 +301,8 @@ def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: 
     """
     if not (math.isfinite(t_start) and t_start >= 0.0):
         raise CaseError(f"--t-start = {t_start}: out of range (allowed: a number >= 0, in s)")
-    if isinstance(velocity_window, bool) or not isinstance(velocity_window, int) or velocity_window < 1:
-        raise CaseError(f"--velocity-window = {velocity_window}: out of range (allowed: a whole number of gas "
-                        "frames >= 1)")
+    if problem := velocity_window_problem(velocity_window, "--velocity-window"):
+        raise CaseError(problem)
     if analyze_only and t_end is not None:
         raise CaseError("--t-end cannot be given with --analyze-only (nothing is run)")
     run_dir, out_dir = Path(run_dir), Path(out_dir)

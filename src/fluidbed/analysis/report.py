@@ -44,7 +44,8 @@ from .flow import (
 from .statistics import CROSSING_COLUMNS, bubble_crossings, bubble_statistics
 from .tracking import TRACK_COLUMNS, BubbleTracker
 
-__all__ = ["analyze_run", "format_summary_table", "check_options", "default_height", "default_min_diameter",
+__all__ = ["analyze_run", "format_summary_table", "check_options", "velocity_window_problem", "default_height",
+           "default_min_diameter",
            "resolve_u_mf", "MEASURING_HEIGHT_FRACTION", "MIN_BUBBLE_CELLS",
            "MIN_DIAMETER_WIDTH_FRACTION"]
 
@@ -147,6 +148,14 @@ _FLAGS = {"threshold": "--threshold", "height": "--height", "min_diameter": "--m
           "velocity_window": "--velocity-window"}
 
 
+def velocity_window_problem(velocity_window, name: str = "velocity_window") -> str | None:
+    """The line that refuses a rise-velocity window (``name`` = its value) that is not a whole number of gas
+    frames >= 1, or None."""
+    if isinstance(velocity_window, bool) or not isinstance(velocity_window, int) or velocity_window < 1:
+        return f"{name} = {velocity_window}: out of range (allowed: a whole number of gas frames >= 1)"
+    return None
+
+
 def check_options(run, threshold: float, height: float | None, min_diameter: float | None,
                   t_start: float | None, flags: bool = False, velocity_window: int = 2) -> None:
     """Raise CaseError, one line per bad option naming it, its value and the allowed range, for analysis
@@ -183,9 +192,8 @@ def check_options(run, threshold: float, height: float | None, min_diameter: flo
         elif last is not None and t_start >= last:
             problems.append(f"{name('t_start')} = {t_start:g} s: the run's frames end at t = {last:.6g} s "
                             f"(allowed: a time >= 0 and < {last:.6g} s)")
-    if isinstance(velocity_window, bool) or not isinstance(velocity_window, int) or velocity_window < 1:
-        problems.append(f"{name('velocity_window')} = {velocity_window}: out of range (allowed: a whole number of "
-                        "gas frames >= 1)")
+    if problem := velocity_window_problem(velocity_window, name("velocity_window")):
+        problems.append(problem)
     if problems:
         raise CaseError("\n".join(problems))
 
