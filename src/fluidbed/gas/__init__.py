@@ -12,8 +12,9 @@ from .drag import (
     drag_law_code,
     terminal_velocity,
 )
-from .grid import Grid2D
+from .grid import Grid2D, Grid3D
 from .solver import GasSolver, GasSolverDivergence, face_void_fraction
+from .solver3d import GasSolver3D, face_void_fraction_3d
 from .void_fraction import (
     CellSmoother,
     interpolate_cells_to_particles,
@@ -30,8 +31,10 @@ __all__ = [
     "DRAG_LAWS",
     "DragLaw",
     "GasSolver",
+    "GasSolver3D",
     "GasSolverDivergence",
     "Grid2D",
+    "Grid3D",
     "beta",
     "beta_beetstra",
     "beta_di_felice",
@@ -39,6 +42,7 @@ __all__ = [
     "drag_coefficient_per_volume",
     "drag_law_code",
     "face_void_fraction",
+    "face_void_fraction_3d",
     "interpolate_cells_to_particles",
     "interpolate_faces_to_particles",
     "particle_volume_to_grid",

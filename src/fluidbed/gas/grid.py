@@ -11,8 +11,8 @@ Conventions (SI units, metres):
   (x_faces[i], z_centres[k]); the z-velocity w lives on z-faces, shape
   (nx, nz + 1), at (x_centres[i], z_faces[k]).
 
-A 3-D grid would add ny and a y axis next to these; nothing here assumes more
-than "one axis per array dimension".
+:class:`Grid3D` adds the y axis resolved with ny cells: cell arrays (nx, ny, nz), u on x-faces
+(nx + 1, ny, nz), v on y-faces (nx, ny + 1, nz), w on z-faces (nx, ny, nz + 1).
 """
 
 from dataclasses import dataclass
@@ -81,6 +81,56 @@ class Grid2D:
     def z_faces(self) -> np.ndarray:
         """z-face coordinates, shape (nz + 1,) [m]; z_faces[0] = 0, z_faces[nz] = lz."""
         return np.arange(self.nz + 1) * self.dz
+
+
+@dataclass(frozen=True)
+class Grid3D:
+    """Uniform 3-D grid of nx x ny x nz cells over the box [0, lx] x [0, ly] x [0, lz] [m]."""
+
+    nx: int
+    ny: int
+    nz: int
+    lx: float
+    ly: float
+    lz: float
+
+    def __post_init__(self):
+        if min(self.nx, self.ny, self.nz) < 1:
+            raise ValueError(f"grid needs at least one cell per axis, got nx={self.nx}, ny={self.ny}, nz={self.nz}")
+        if not (self.lx > 0 and self.ly > 0 and self.lz > 0):
+            raise ValueError(f"grid lengths must be positive, got lx={self.lx}, ly={self.ly}, lz={self.lz}")
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Shape of a cell-centred array, (nx, ny, nz)."""
+        return (self.nx, self.ny, self.nz)
+
+    @property
+    def spacing(self) -> tuple[float, float, float]:
+        """Cell sizes (dx, dy, dz) [m]."""
+        return (self.lx / self.nx, self.ly / self.ny, self.lz / self.nz)
+
+    @property
+    def cell_volume(self) -> float:
+        """Cell volume dx dy dz [m^3]."""
+        dx, dy, dz = self.spacing
+        return dx * dy * dz
+
+    def face_shape(self, axis: int) -> tuple[int, int, int]:
+        """Shape of the array of the faces normal to ``axis`` (0 x, 1 y, 2 z): one more along ``axis``."""
+        shape = list(self.shape)
+        shape[axis] += 1
+        return tuple(shape)
+
+    def centres(self, axis: int) -> np.ndarray:
+        """Cell-centre coordinates along ``axis`` [m]."""
+        n, h = self.shape[axis], self.spacing[axis]
+        return (np.arange(n) + 0.5) * h
+
+    def faces(self, axis: int) -> np.ndarray:
+        """Face coordinates along ``axis``, from 0 to the box length [m]."""
+        n, h = self.shape[axis], self.spacing[axis]
+        return np.arange(n + 1) * h
 
 
 def interpolate_on_grid(values: np.ndarray, x: np.ndarray, z: np.ndarray, new_x: np.ndarray,

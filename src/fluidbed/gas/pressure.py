@@ -13,16 +13,28 @@ against 19.8 ms for SuperLU with minimum-degree ordering; BENCHMARKS.md); for wi
 M changes at every gas step with the void fraction and the drag (and with the step length), so it
 is factorised at every step: a factorisation kept as a preconditioner for conjugate gradients
 was tried and needed a new factorisation at 35 of 43 steps of a bubbling bed.
+
+On a 3-D grid (:class:`AMGPressureSolver`) the same equation has a 7-point stencil, and a direct
+factorisation no longer scales (the fill-in of a nested-dissection factorisation of an n^3 grid grows
+like n^4, its work like n^6). It is solved by conjugate gradients preconditioned by classical
+(Ruge-Stueben) algebraic multigrid (Ruge & Stueben 1987; pyamg), the variant made for M-matrices such
+as this one (on a 40 x 40 x 80 bed it took 12 iterations of 26 ms where smoothed aggregation took 13
+of 39 ms, BENCHMARKS.md), started from the last solution, to an
+absolute residual that the caller ties to its continuity check: the residual of the pressure equation
+*is* the continuity residual of the corrected velocities. The multigrid hierarchy is built from one
+matrix and kept as the preconditioner of the next steps while conjugate gradients converge within
+``renew_after`` iterations (the matrix changes a little per step); it is rebuilt when they do not.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pyamg
 import scipy.sparse as sp
 from scipy.linalg import cho_solve_banded, cholesky_banded
-from scipy.sparse.linalg import splu
+from scipy.sparse.linalg import cg, splu
 
-__all__ = ["solve_pressure", "pressure_matrix", "BANDED_LIMIT"]
+__all__ = ["solve_pressure", "pressure_matrix", "BANDED_LIMIT", "pressure_matrix_3d", "AMGPressureSolver"]
 
 BANDED_LIMIT = 256
 """Largest half-bandwidth min(nx, nz) solved by the banded Cholesky factorisation."""
@@ -80,3 +92,81 @@ def solve_pressure(k_u: np.ndarray, k_w: np.ndarray, b: np.ndarray, dx: float, d
     x = cho_solve_banded((cholesky_banded(ab, check_finite=False), False), b.ravel(), check_finite=False)
     x = x.reshape(rows, w)
     return x if nx > nz else x.T
+
+
+def pressure_matrix_3d(k_x: np.ndarray, k_y: np.ndarray, k_z: np.ndarray, spacing) -> sp.csr_matrix:
+    """M = -div(k grad) for cell values (nx, ny, nz), cell index (i ny + j) nz + k, from the face
+    coefficients k_x (nx+1, ny, nz), k_y (nx, ny+1, nz), k_z (nx, ny, nz+1) [m^3 s/kg] and the cell
+    sizes (dx, dy, dz) [m]: no flux through the four walls and the bottom (their k is ignored), p' = 0
+    half a cell above the top cell centres. Symmetric positive definite."""
+    dx, dy, dz = spacing
+    nx, ny, nz = k_z.shape[0], k_z.shape[1], k_x.shape[2]
+    cx = k_x[1:-1] / dx**2  # (nx-1, ny, nz): cell (i, j, k) with (i+1, j, k)
+    cy = np.zeros((nx, ny, nz))
+    cy[:, :-1] = k_y[:, 1:-1] / dy**2  # cell (i, j, k) with (i, j+1, k); none across the back wall
+    cz = np.zeros((nx, ny, nz))
+    cz[:, :, :-1] = k_z[:, :, 1:-1] / dz**2  # cell (i, j, k) with (i, j, k+1); none across the top
+    diag = cy + cz
+    diag[1:] += cx
+    diag[:-1] += cx
+    diag[:, 1:] += cy[:, :-1]
+    diag[:, :, 1:] += cz[:, :, :-1]
+    diag[:, :, -1] += k_z[:, :, -1] / (dz * 0.5 * dz)
+    n = nx * ny * nz
+    bands, offsets = [diag.ravel()], [0]
+    for cells, coupling, offset in ((nz, cz, 1), (ny, cy, nz), (nx, cx, ny * nz)):
+        if cells > 1:  # (an axis of one cell couples nothing)
+            band = -coupling.ravel()[: n - offset]
+            bands += [band, band]
+            offsets += [offset, -offset]
+    return sp.diags(bands, offsets, shape=(n, n), format="csr")
+
+
+class AMGPressureSolver:
+    """The 3-D pressure equation M p' = b (:func:`pressure_matrix_3d`) by conjugate gradients with an
+    algebraic-multigrid preconditioner that is kept between calls (module docstring).
+
+    ``renew_after``: the most iterations accepted with a kept hierarchy before it is rebuilt from the
+    current matrix; ``max_iterations``: the most with a fresh one. After each :meth:`solve`,
+    ``iterations`` and ``renewed`` say what it took.
+    """
+
+    def __init__(self, renew_after: int = 20, max_iterations: int = 500):
+        self.renew_after = int(renew_after)
+        self.max_iterations = int(max_iterations)
+        self._preconditioner = None
+        self._last = None
+        self.iterations = 0
+        self.renewed = False
+
+    def _cg(self, matrix, b, x0, atol, maxiter):
+        count = [0]
+
+        def counted(_):
+            count[0] += 1
+
+        x, info = cg(matrix, b, x0=x0, rtol=0.0, atol=atol, M=self._preconditioner, maxiter=maxiter,
+                     callback=counted)
+        return x, info == 0, count[0]
+
+    def solve(self, k_x, k_y, k_z, b: np.ndarray, spacing, atol: float) -> np.ndarray:
+        """p' (nx, ny, nz) with |b - M p'|_2 <= ``atol`` [1/s] (so every cell's residual is within it),
+        started from the last solution. Raises numpy.linalg.LinAlgError when no hierarchy gets there."""
+        matrix = pressure_matrix_3d(k_x, k_y, k_z, spacing)
+        rhs = b.ravel()
+        x0 = self._last if self._last is not None and self._last.shape == rhs.shape else np.zeros_like(rhs)
+        self.renewed = False
+        x, converged, iterations = None, False, 0
+        if self._preconditioner is not None:
+            x, converged, iterations = self._cg(matrix, rhs, x0, atol, self.renew_after)
+        if not converged:
+            self._preconditioner = pyamg.ruge_stuben_solver(matrix).aspreconditioner()
+            self.renewed = True
+            x, converged, more = self._cg(matrix, rhs, x0, atol, self.max_iterations)
+            iterations += more
+        self.iterations = iterations
+        if not converged:
+            raise np.linalg.LinAlgError(f"pressure equation: conjugate gradients did not reach |r| <= {atol:.3e} "
+                                        f"in {self.max_iterations} iterations with a fresh multigrid hierarchy")
+        self._last = x
+        return x.reshape(b.shape)
