@@ -58,6 +58,69 @@ class GasSolverDivergence(RuntimeError):
     """The gas step produced NaN/inf or violated discrete continuity."""
 
 
+def check_gas_parameters(nz: int, rho_f: float, mu: float, **walls: str) -> None:
+    """ValueError for a grid of fewer than 2 rows, a non-positive density [kg/m^3] or viscosity [Pa s],
+    or a wall treatment (keyword: its name) that is not one of :data:`SIDE_WALLS`."""
+    if nz < 2:
+        raise ValueError("the gas grid needs at least 2 rows (nz >= 2)")
+    for name, value in walls.items():
+        if value not in SIDE_WALLS:
+            raise ValueError(f"{name} must be one of {SIDE_WALLS}, got {value!r}")
+    if rho_f <= 0 or mu <= 0:
+        raise ValueError(f"rho_f and mu must be positive, got rho_f={rho_f}, mu={mu}")
+
+
+def inflow_profile(x_centres: np.ndarray, dx: float, u0: float, jets) -> np.ndarray:
+    """Superficial inflow velocity [m/s] of the bottom faces at ``x_centres`` [m]: u0, and U on the faces whose
+    centre lies in a jet's [x_min, x_max] (``jets``: (x_min, x_max, U); later jets win where they overlap)."""
+    inflow = np.full(x_centres.shape, float(u0))
+    for x_min, x_max, u_jet in jets:
+        on_jet = (x_centres >= x_min) & (x_centres <= x_max)
+        if not on_jet.any():
+            raise ValueError(f"jet [{x_min}, {x_max}] m contains no bottom-face centre (dx = {dx} m)")
+        inflow[on_jet] = float(u_jet)
+    return inflow
+
+
+def checked_void_fraction(eps, shape) -> np.ndarray:
+    """``eps`` as a float array of ``shape`` with every value in (0, 1]; ValueError otherwise."""
+    eps = np.array(eps, dtype=np.float64)
+    if eps.shape != shape:
+        raise ValueError(f"eps must have shape {shape}, got {eps.shape}")
+    if not np.all((eps > 0.0) & (eps <= 1.0)):
+        raise ValueError("eps must lie in (0, 1]")
+    return eps
+
+
+def face_array(a, shape, name) -> np.ndarray:
+    """A face array of ``shape`` (zeros for None); ValueError naming ``name`` for another shape."""
+    if a is None:
+        return np.zeros(shape)
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    return a
+
+
+def check_finite(**arrays) -> None:
+    """Raise GasSolverDivergence naming the first array with a NaN or inf, and where."""
+    for name, a in arrays.items():
+        if not np.all(np.isfinite(a)):
+            bad = np.unravel_index(np.argmin(np.isfinite(a)), a.shape)
+            raise GasSolverDivergence(f"gas solver produced non-finite {name} at index {bad}: {a[bad]}")
+
+
+def checked_state(state: dict, shapes: dict) -> dict:
+    """The arrays of ``state`` named in ``shapes`` as float arrays, each checked against its shape."""
+    arrays = {}
+    for name, shape in shapes.items():
+        a = np.array(state[name], dtype=np.float64)
+        if a.shape != shape:
+            raise ValueError(f"state[{name!r}] must have shape {shape}, got {a.shape}")
+        arrays[name] = a
+    return arrays
+
+
 def face_void_fraction(eps):
     """Face void fractions (eps_u (nx+1, nz), eps_w (nx, nz+1)) from cell values (nx, nz).
 
@@ -231,12 +294,7 @@ class GasSolver:
         eps=None,
         rtol: float = 1e-8,
     ):
-        if grid.nz < 2:
-            raise ValueError("the gas grid needs at least 2 rows (nz >= 2)")
-        if side_walls not in SIDE_WALLS:
-            raise ValueError(f"side_walls must be one of {SIDE_WALLS}, got {side_walls!r}")
-        if rho_f <= 0 or mu <= 0:
-            raise ValueError(f"rho_f and mu must be positive, got rho_f={rho_f}, mu={mu}")
+        check_gas_parameters(grid.nz, rho_f, mu, side_walls=side_walls)
         self.grid = grid
         self.rho_f = float(rho_f)
         self.mu = float(mu)
@@ -244,35 +302,14 @@ class GasSolver:
         self.no_slip = side_walls == "no_slip"
         self.wall_friction = bool(wall_friction)
         self.rtol = float(rtol)
-        self.inflow_superficial = np.full(grid.nx, float(u0))
-        xc = grid.x_centres
-        for x_min, x_max, u_jet in jets:
-            on_jet = (xc >= x_min) & (xc <= x_max)
-            if not on_jet.any():
-                raise ValueError(f"jet [{x_min}, {x_max}] m contains no bottom-face centre (dx = {grid.dx} m)")
-            self.inflow_superficial[on_jet] = float(u_jet)
+        self.inflow_superficial = inflow_profile(grid.x_centres, grid.dx, u0, jets)
 
-        self.eps = np.ones(grid.shape) if eps is None else self._checked_eps(eps)
+        self.eps = np.ones(grid.shape) if eps is None else checked_void_fraction(eps, grid.shape)
         _, eps_w = face_void_fraction(self.eps)
         self.u = np.zeros((grid.nx + 1, grid.nz))
         self.w = self.inflow_superficial[:, None] / eps_w
         self.p = self.rho_f * self.g * (grid.lz - grid.z_centres)[None, :] * np.ones((grid.nx, 1))
 
-    def _checked_eps(self, eps):
-        eps = np.array(eps, dtype=np.float64)
-        if eps.shape != self.grid.shape:
-            raise ValueError(f"eps must have shape {self.grid.shape}, got {eps.shape}")
-        if not np.all((eps > 0.0) & (eps <= 1.0)):
-            raise ValueError("eps must lie in (0, 1]")
-        return eps
-
-    def _face_array(self, a, shape, name):
-        if a is None:
-            return np.zeros(shape)
-        a = np.asarray(a, dtype=np.float64)
-        if a.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-        return a
 
     def step(self, dt, eps_new, B_u=None, BV_u=None, B_w=None, BV_w=None, S_u=None, S_w=None):
         """Advance u, w, p by dt [s] to the void fraction eps_new (nx, nz) at the new time.
@@ -290,15 +327,15 @@ class GasSolver:
         shape_u, shape_w = (nx + 1, nz), (nx, nz + 1)
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
-        eps_new = self._checked_eps(eps_new)
-        B_u = self._face_array(B_u, shape_u, "B_u")
-        B_w = self._face_array(B_w, shape_w, "B_w")
+        eps_new = checked_void_fraction(eps_new, grid.shape)
+        B_u = face_array(B_u, shape_u, "B_u")
+        B_w = face_array(B_w, shape_w, "B_w")
         if np.any(B_u < 0) or np.any(B_w < 0):
             raise ValueError("the implicit drag coefficients B_u, B_w must be >= 0")
-        BV_u = self._face_array(BV_u, shape_u, "BV_u")
-        BV_w = self._face_array(BV_w, shape_w, "BV_w")
-        S_u = self._face_array(S_u, shape_u, "S_u")
-        S_w = self._face_array(S_w, shape_w, "S_w")
+        BV_u = face_array(BV_u, shape_u, "BV_u")
+        BV_w = face_array(BV_w, shape_w, "BV_w")
+        S_u = face_array(S_u, shape_u, "S_u")
+        S_w = face_array(S_w, shape_w, "S_w")
 
         eps_u0, eps_w0 = face_void_fraction(self.eps)
         eps_u, eps_w = face_void_fraction(eps_new)
@@ -351,10 +388,7 @@ class GasSolver:
 
     def _check_continuity(self, flux_u, flux_w, deps_dt, u, w, p):
         """Relative continuity residual max|deps/dt + div(eps u)| / scale; raise if bad."""
-        for name, a in (("u", u), ("w", w), ("p", p)):
-            if not np.all(np.isfinite(a)):
-                bad = np.unravel_index(np.argmin(np.isfinite(a)), a.shape)
-                raise GasSolverDivergence(f"gas solver produced non-finite {name} at index {bad}: {a[bad]}")
+        check_finite(u=u, w=w, p=p)
         residual = self._divergence(flux_u, flux_w) + deps_dt
         scale = (
             np.abs(flux_u).max() / self.grid.dx + np.abs(flux_w).max() / self.grid.dz + np.abs(deps_dt).max()
@@ -433,11 +467,6 @@ class GasSolver:
         """Restore u, w, p, eps from state_dict() output (shapes checked)."""
         grid = self.grid
         shapes = {"u": (grid.nx + 1, grid.nz), "w": (grid.nx, grid.nz + 1), "p": grid.shape, "eps": grid.shape}
-        arrays = {}
-        for name, shape in shapes.items():
-            a = np.array(state[name], dtype=np.float64)
-            if a.shape != shape:
-                raise ValueError(f"state[{name!r}] must have shape {shape}, got {a.shape}")
-            arrays[name] = a
-        self.eps = self._checked_eps(arrays["eps"])
+        arrays = checked_state(state, shapes)
+        self.eps = checked_void_fraction(arrays["eps"], grid.shape)
         self.u, self.w, self.p = arrays["u"], arrays["w"], arrays["p"]

@@ -35,7 +35,8 @@ import numpy as np
 
 from .grid import Grid3D
 from .pressure import AMGPressureSolver
-from .solver import SIDE_WALLS, GasSolverDivergence
+from .solver import (GasSolverDivergence, check_finite, check_gas_parameters, checked_state, checked_void_fraction,
+                     face_array, inflow_profile)
 
 __all__ = ["GasSolver3D", "face_void_fraction_3d"]
 
@@ -131,13 +132,7 @@ class GasSolver3D:
 
     def __init__(self, grid: Grid3D, rho_f: float, mu: float, u0: float, jets=(), side_walls: str = "no_slip",
                  front_back_walls: str = "no_slip", g: float = 9.81, eps=None, rtol: float = 1e-8):
-        if grid.nz < 2:
-            raise ValueError("the gas grid needs at least 2 rows (nz >= 2)")
-        for name, value in (("side_walls", side_walls), ("front_back_walls", front_back_walls)):
-            if value not in SIDE_WALLS:
-                raise ValueError(f"{name} must be one of {SIDE_WALLS}, got {value!r}")
-        if rho_f <= 0 or mu <= 0:
-            raise ValueError(f"rho_f and mu must be positive, got rho_f={rho_f}, mu={mu}")
+        check_gas_parameters(grid.nz, rho_f, mu, side_walls=side_walls, front_back_walls=front_back_walls)
         self.grid = grid
         self.rho_f = float(rho_f)
         self.mu = float(mu)
@@ -145,38 +140,15 @@ class GasSolver3D:
         self.rtol = float(rtol)
         self.walls = (NO_SLIP if side_walls == "no_slip" else FREE_SLIP,
                       NO_SLIP if front_back_walls == "no_slip" else FREE_SLIP)
-        inflow = np.full(grid.nx, float(u0))
-        xc = grid.centres(0)
-        for x_min, x_max, u_jet in jets:
-            on_jet = (xc >= x_min) & (xc <= x_max)
-            if not on_jet.any():
-                raise ValueError(f"jet [{x_min}, {x_max}] m contains no bottom-face centre (dx = {grid.spacing[0]} m)")
-            inflow[on_jet] = float(u_jet)
+        inflow = inflow_profile(grid.centres(0), grid.spacing[0], u0, jets)
         self.inflow_superficial = np.repeat(inflow[:, None], grid.ny, axis=1)
-        self.eps = np.ones(grid.shape) if eps is None else self._checked_eps(eps)
+        self.eps = np.ones(grid.shape) if eps is None else checked_void_fraction(eps, grid.shape)
         eps_w = face_void_fraction_3d(self.eps)[2]
         self.u = np.zeros(grid.face_shape(0))
         self.v = np.zeros(grid.face_shape(1))
         self.w = self.inflow_superficial[:, :, None] / eps_w
         self.p = self.rho_f * self.g * (grid.lz - grid.centres(2))[None, None, :] * np.ones(grid.shape)
         self.pressure_solver = AMGPressureSolver()
-
-    def _checked_eps(self, eps):
-        eps = np.array(eps, dtype=np.float64)
-        if eps.shape != self.grid.shape:
-            raise ValueError(f"eps must have shape {self.grid.shape}, got {eps.shape}")
-        if not np.all((eps > 0.0) & (eps <= 1.0)):
-            raise ValueError("eps must lie in (0, 1]")
-        return eps
-
-    def _face_array(self, a, axis, name):
-        shape = self.grid.face_shape(axis)
-        if a is None:
-            return np.zeros(shape)
-        a = np.asarray(a, dtype=np.float64)
-        if a.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-        return a
 
     # ------------------------------------------------------------------ explicit terms
     def _explicit(self, eps):
@@ -256,13 +228,13 @@ class GasSolver3D:
         rho = self.rho_f
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt}")
-        eps_new = self._checked_eps(eps_new)
+        eps_new = checked_void_fraction(eps_new, grid.shape)
         names = "uvw"
-        B = [self._face_array(B[c], c, f"B_{names[c]}") for c in range(3)]
+        B = [face_array(B[c], grid.face_shape(c), f"B_{names[c]}") for c in range(3)]
         if any(np.any(b < 0) for b in B):
             raise ValueError("the implicit drag coefficients B must be >= 0")
-        BV = [self._face_array(BV[c], c, f"BV_{names[c]}") for c in range(3)]
-        S = [self._face_array(S[c], c, f"S_{names[c]}") for c in range(3)]
+        BV = [face_array(BV[c], grid.face_shape(c), f"BV_{names[c]}") for c in range(3)]
+        S = [face_array(S[c], grid.face_shape(c), f"S_{names[c]}") for c in range(3)]
         eps_f = face_void_fraction_3d(eps_new)
         explicit = self._explicit(eps_new)
         vel = (self.u, self.v, self.w)
@@ -329,10 +301,7 @@ class GasSolver3D:
 
     def _check_continuity(self, fluxes, deps_dt, vel, p):
         """Relative continuity residual max|deps/dt + div(eps u)| / scale; raise if bad."""
-        for name, q in zip(("u", "v", "w", "p"), (*vel, p)):
-            if not np.all(np.isfinite(q)):
-                bad = np.unravel_index(np.argmin(np.isfinite(q)), q.shape)
-                raise GasSolverDivergence(f"gas solver produced non-finite {name} at index {bad}: {q[bad]}")
+        check_finite(u=vel[0], v=vel[1], w=vel[2], p=p)
         residual = self._divergence(fluxes) + deps_dt
         scale = self._continuity_scale(fluxes, deps_dt)
         worst = np.unravel_index(np.argmax(np.abs(residual)), residual.shape)
@@ -375,11 +344,6 @@ class GasSolver3D:
         grid = self.grid
         shapes = {"u": grid.face_shape(0), "v": grid.face_shape(1), "w": grid.face_shape(2), "p": grid.shape,
                   "eps": grid.shape}
-        arrays = {}
-        for name, shape in shapes.items():
-            a = np.array(state[name], dtype=np.float64)
-            if a.shape != shape:
-                raise ValueError(f"state[{name!r}] must have shape {shape}, got {a.shape}")
-            arrays[name] = a
-        self.eps = self._checked_eps(arrays["eps"])
+        arrays = checked_state(state, shapes)
+        self.eps = checked_void_fraction(arrays["eps"], grid.shape)
         self.u, self.v, self.w, self.p = arrays["u"], arrays["v"], arrays["w"], arrays["p"]
