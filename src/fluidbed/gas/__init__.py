@@ -24,6 +24,13 @@ from .void_fraction import (
     spread_particles_to_faces,
     void_fraction,
 )
+from .void_fraction3d import (
+    interpolate_cells_to_particles_3d,
+    interpolate_faces_to_particles_3d,
+    spread_particles_to_cells_3d,
+    spread_particles_to_faces_3d,
+    void_fraction_3d,
+)
 
 __all__ = [
     "CellSmoother",
@@ -44,10 +51,15 @@ __all__ = [
     "face_void_fraction",
     "face_void_fraction_3d",
     "interpolate_cells_to_particles",
+    "interpolate_cells_to_particles_3d",
     "interpolate_faces_to_particles",
+    "interpolate_faces_to_particles_3d",
     "particle_volume_to_grid",
     "spread_particles_to_cells",
+    "spread_particles_to_cells_3d",
     "spread_particles_to_faces",
+    "spread_particles_to_faces_3d",
     "terminal_velocity",
     "void_fraction",
+    "void_fraction_3d",
 ]
