@@ -27,7 +27,8 @@ from fluidbed.case import CaseError, case_from_dict
 from fluidbed.cli import main
 from fluidbed.io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
 from fluidbed.io.frames import read_frames, swmr_writing
-from fluidbed.runner import branch_run, measured_cost, resume_run, run_case
+from fluidbed.io.run_folder import RunFolder
+from fluidbed.runner import branch_run, resume_run, run_case
 from fluidbed.simulation import (
     CheckpointReporter,
     FrameReporter,
@@ -304,7 +305,7 @@ def test_fluidbed_run_from_on_the_command_line(halfway, tmp_path, capsys):
     t_end = json.loads((out / "summary.json").read_text())["time"]
     t_start = float(read_checkpoint(halfway / "checkpoint.npz")["time"])
     assert t_end >= 0.03
-    cost = measured_cost((out / "log.txt").read_text())  # one leg, from the branch point
+    cost = RunFolder(out).cost()  # one leg, from the branch point
     assert len(cost["legs"]) == 1 and cost["simulated_s"] == pytest.approx(t_end - t_start, abs=1e-5)
     for argv, message in (([], "--from: give the new run's folder with -o OUTDIR"),
                           (["-o", str(tmp_path / "x"), "--K", "2"], "--from: --K cannot be given with --from"),
@@ -822,13 +823,8 @@ def test_no_checkpoint_is_written_after_an_exception(tmp_path):
 
 
 def test_a_run_folder_in_use_is_refused(straight, capsys):
-    from fluidbed.runner import _lock
-
-    lock = _lock(straight)
-    try:
+    with RunFolder(straight).lock():
         rc = main(["run", "--resume", str(straight), "-q"])
-    finally:
-        lock.close()
     assert rc == 2
     assert f"another fluidbed process (pid {os.getpid()}) is working in this run folder" in capsys.readouterr().err
 

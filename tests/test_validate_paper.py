@@ -1,4 +1,4 @@
-"""``fluidbed validate paper``: the tables, the cost from log.txt, resuming, and the whole pipeline."""
+"""``fluidbed validate paper``: the tables, the cost from the run's legs, resuming, and the whole pipeline."""
 
 import json
 import sys
@@ -11,7 +11,7 @@ from small_cases import small_case_dict
 from fluidbed.case import CaseError, case_differences, case_from_dict, load_embedded
 from fluidbed.cli import main
 from fluidbed.correlations import bubble_diameter_darton, umf_wen_yu
-from fluidbed.runner import RunFolderBusy, _lock, _resolved_toml, check_run_case, measured_cost
+from fluidbed.io.run_folder import RunFolder, RunFolderBusy
 from fluidbed.analysis.synthetic import disc_field, grid_centres, write_frames_h5
 from fluidbed.validate_paper import (
     CASE_NAME,
@@ -21,13 +21,19 @@ from fluidbed.validate_paper import (
     validate_paper,
 )
 
-TWO_LEGS = """\
-2026-12-13 00:29:54 fluidbed 0.1.0: case paper_pseudo2d, K = 16, method fluid, t_end = 20.0 s
-2026-12-13 00:30:35 packed bed of 58771 particles ready in 41.0 s
-2026-12-13 01:30:35 stopped by a signal (SIGINT); resume with --resume at t = 2.5 s after 3600.0 s wall time
-2026-12-13 02:00:00 resumed at t = 2.5 s towards t_end = 20.0 s
-2026-12-13 03:00:00 finished at t = 7.5 s after 5400.5 s wall time
-"""
+def leg(kind, t_start, t_end, wall_s, end, bed_wall_s=0.0, **extra):
+    """A line of legs.jsonl (:mod:`fluidbed.io.run_folder`)."""
+    return {"kind": kind, "date": "2026-12-13T00:29:54+00:00", "end_date": "2026-12-13T01:30:35+00:00",
+            "t_start": t_start, "t_end": t_end, "wall_s": wall_s, "bed_wall_s": bed_wall_s, "dem_steps": 1000,
+            "particles": 58771, "particle_steps_per_s": None if wall_s is None else 58771 * 1000 / wall_s,
+            "end": end, "device": "cpu", "fluidbed_version": "0.1.0", **extra}
+
+
+TWO_LEGS = [leg("run", 0.0, 2.5, 3600.0, "interrupted", bed_wall_s=41.0), leg("resume", 2.5, 7.5, 5400.5, "finished")]
+
+
+def write_legs(run, legs):
+    (run / RunFolder.LEGS).write_text("".join(json.dumps(x) + "\n" for x in legs))
 
 
 def test_table3_error_against_the_experiment_and_the_verdict():
@@ -43,14 +49,16 @@ def test_table3_error_against_the_experiment_and_the_verdict():
     assert all(r["value"] is None and r["error_percent"] is None and not r["within"] for r in none)
 
 
-def test_measured_cost_sums_the_legs_and_leaves_out_the_bed():
-    cost = measured_cost(TWO_LEGS)
-    assert [leg["end"] for leg in cost["legs"]] == ["stopped", "finished"]
+def test_measured_cost_sums_the_legs_and_leaves_out_the_bed(tmp_path):
+    write_legs(tmp_path, TWO_LEGS)
+    cost = RunFolder(tmp_path).cost()
+    assert [leg["end"] for leg in cost["legs"]] == ["interrupted", "finished"]
     assert cost["wall_s"] == pytest.approx(9000.5)
     assert cost["simulated_s"] == pytest.approx(7.5)
     assert cost["wall_per_simulated_s"] == pytest.approx(9000.5 / 7.5)
     assert cost["bed_wall_s"] == 41.0 and cost["open_legs"] == 0
-    killed = measured_cost(TWO_LEGS + "2026-12-13 04:00:00 resumed at t = 7.5 s towards t_end = 30.0 s\n")
+    write_legs(tmp_path, [*TWO_LEGS, leg("resume", 7.5, None, None, "running")])
+    killed = RunFolder(tmp_path).cost()
     assert killed["open_legs"] == 1 and killed["wall_s"] == cost["wall_s"]
 
 
@@ -103,7 +111,7 @@ def test_run_resume_skip_and_a_different_case(tmp_path):
         validate_paper(other, run, out, t_end=0.2, **kw)
 
 
-def _synthetic_paper_run(run, case, pressure_drop=15000.0, weight=15500.0, t0=0.0, speed=1.0, log=TWO_LEGS):
+def _synthetic_paper_run(run, case, pressure_drop=15000.0, weight=15500.0, t0=0.0, speed=1.0, legs=TWO_LEGS):
     """A run folder of ``case`` from ``t0`` to ``t0`` + 6 s whose gas frames hold one bubble of 0.15 m rising at
     ``speed`` [m/s] every 0.5 s."""
     x_c, z_c, _, _ = grid_centres(case.domain.lx, case.domain.lz, case.gas.nx, case.gas.nz)
@@ -114,10 +122,10 @@ def _synthetic_paper_run(run, case, pressure_drop=15000.0, weight=15500.0, t0=0.
                                bed_height=1.15, edge=0.02) for ti in t])  # a ramp: centroids move smoothly
     write_frames_h5(run, x_c, z_c, gas_time=t, eps=eps, bed_time=t, pressure_drop=np.full(t.size, pressure_drop),
                     bed_height=np.full(t.size, 1.1), case=case.model_dump(), depth=case.domain.ly)
-    (run / "case.resolved.toml").write_text(_resolved_toml(case))
+    RunFolder(run).write_case(case)
     (run / "summary.json").write_text(json.dumps({"time": t0 + 6.0, "particles": 12345, "dt": 1e-4,
                                                   "bed_weight_pressure_drop_Pa": weight}))
-    (run / "log.txt").write_text(log)
+    write_legs(run, legs)
 
 
 def test_sensitivity_runs_are_reported_beside_the_run(tmp_path):
@@ -126,15 +134,14 @@ def test_sensitivity_runs_are_reported_beside_the_run(tmp_path):
     case = load_embedded(CASE_NAME)
     run, branch, out = tmp_path / "run", tmp_path / "wall0", tmp_path / "report"
     _synthetic_paper_run(run, case)
-    log = (f"2026-12-13 05:00:00 fluidbed 0.1.0: case paper_pseudo2d, K = 16, method fluid, branched from {run} "
-           "at t = 6.00001 s (walls.friction 0.3 -> 0.0) towards t_end = 12.0 s\n"
-           "2026-12-13 06:00:00 finished at t = 12 s after 3600.0 s wall time\n")
-    _synthetic_paper_run(branch, case, t0=6.0, speed=1.3, log=log)
+    legs = [leg("branch", 6.0000123, 12.0, 3600.0, "finished", source=str(run),
+                changes=[["walls.friction", 0.3, 0.0]])]
+    _synthetic_paper_run(branch, case, t0=6.0, speed=1.3, legs=legs)
     results = validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[branch],
                              progress=False)
     sens = results["sensitivity"]
     row = sens["branches"][0]
-    assert row["changes"] == "walls.friction 0.3 -> 0.0"  # the log's t: 6 digits of the checkpoint's time
+    assert row["changes"] == "walls.friction 0.3 -> 0.0" and row["t_branch"] == 6.0000123  # the checkpoint's time
     assert row["t_start"] == pytest.approx(6.0 + SENSITIVITY_SETTLE, abs=1e-4)
     assert row["bubbles"]["0.8"]["mean_rise_velocity"] == pytest.approx(1.3, rel=0.05)
     assert row["cost"]["wall_per_simulated_s"] == pytest.approx(600.0, rel=1e-5)
@@ -148,7 +155,7 @@ def test_sensitivity_runs_are_reported_beside_the_run(tmp_path):
 
     with pytest.raises(CaseError, match="not a branch of a run"):
         validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[run])
-    (branch / "log.txt").write_text(log.replace(str(run), str(tmp_path / "elsewhere")))
+    write_legs(branch, [dict(legs[0], source=str(tmp_path / "elsewhere"))])
     with pytest.raises(CaseError, match="not of the validation run"):
         validate_paper(case, run, out, analyze_only=True, t_start=1.0, sensitivity_runs=[branch])
 
@@ -194,19 +201,16 @@ def test_analyze_only_on_a_synthetic_bed_of_known_bubbles(tmp_path, monkeypatch,
     assert main(["validate", "paper", "--runs", str(run), "-o", str(out), "--analyze-only",
                  "--set", "contact.stiffness=1600"]) == 2
     assert "contact.stiffness = 800.0 in the run, 1600.0 requested" in capsys.readouterr().err
-    lock = _lock(run)  # another process working in the folder
-    try:
+    with RunFolder(run).lock():  # another process working in the folder
         with pytest.raises(RunFolderBusy):
             validate_paper(case, run, out, analyze_only=True, t_start=1.0)
-    finally:
-        lock.close()
 
 
 def test_a_folder_that_is_not_a_run(tmp_path):
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "notes.txt").write_text("x")
     with pytest.raises(FileNotFoundError, match="not a fluidbed run folder"):
-        check_run_case(load_embedded(CASE_NAME), tmp_path / "run")
+        RunFolder(tmp_path / "run").check_case(load_embedded(CASE_NAME))
 
 
 def test_a_signal_during_the_run_gives_128_plus_its_number_and_no_report(tmp_path, monkeypatch, capsys):

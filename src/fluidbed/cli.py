@@ -98,10 +98,11 @@ def cmd_run(args) -> int:
                                 "and particles; allowed with --from: -o, --set, --t-end, --device, --quiet, --no-figures)")
         if args.output is None:
             raise CaseError("--from: give the new run's folder with -o OUTDIR")
-        from .runner import branch_run, run_folder_case
+        from .io.run_folder import RunFolder
+        from .runner import branch_run
 
         source = Path(args.source)
-        case = _case_from_data(editable(run_folder_case(source)), settings=args.set, device=args.device)
+        case = _case_from_data(editable(RunFolder(source).case_data()), settings=args.set, device=args.device)
         outdir = Path(args.output)
         summary = branch_run(source, case, outdir, t_end=args.t_end, progress=not args.quiet, figures=figures)
     elif args.resume:

@@ -1,17 +1,6 @@
 """A run of a case into its output folder, and its resumption.
 
-Output folder (self-describing: everything needed to read, analyse or continue the run)::
-
-    RUN/
-      case.resolved.toml   the case as run (every default written out)
-      scale.json           the similarity law's numbers: real against virtual bed
-      frames.h5            gas and particle frames, bed series, with units and the resolved and
-                           scaled case as attributes (see fluidbed.io.frames; read_frames reads it)
-      checkpoint.npz       the exact state to resume from (written atomically)
-      vtk/                 ParaView files, with [output] vtk = true (see fluidbed.io.vtk)
-      log.txt              what ran, how fast, how it ended
-      summary.json         the run's numbers
-      figures/             PNGs
+The run folder (its files, its case, its legs and their cost) is :class:`fluidbed.io.run_folder.RunFolder`'s.
 
 A run writes a checkpoint right after the bed is ready, then every ``output.checkpoint_minutes``
 of wall-clock time, on SIGINT/SIGTERM and at the end (inside a gas step where the run stopped in one:
@@ -19,29 +8,27 @@ see :meth:`fluidbed.simulation.Simulation.run`); ``resume_run`` (``fluidbed run 
 from it, and ``branch_run`` (``fluidbed run --from RUN``) starts a new run from it with some
 parameters changed. A run stopped before its first checkpoint (a signal while the bed was being
 made) is started again in its folder by ``resume_run`` or by the call that made it. One process at
-a time works in a folder (an advisory lock on ``RUN/.lock``; :func:`working_pid` tells whether one does).
+a time works in a folder (:meth:`RunFolder.lock <fluidbed.io.run_folder.RunFolder.lock>`). Each leg (a start,
+a resume, a branch) writes its line of ``legs.jsonl``: what it ran, how long it took, how it ended.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
-import shutil
 import signal
 import sys
 import time as wallclock
-import tomllib
 from pathlib import Path
 
 import numpy as np
-import tomli_w
 
 from . import __version__
 from .bed import PackedBed
-from .case import Case, CaseError, case_differences, case_from_dict
+from .case import Case, CaseError, case_from_dict
 from .correlations import bed_weight_pressure_drop, umf_wen_yu
 from .io.checkpoint import CheckpointError, read_checkpoint
+from .io.run_folder import Leg, RunFolder
 from .interrupt import Interrupted, signal_of
 from .io.frames import FrameWriteError
 from .similarity import report
@@ -55,16 +42,9 @@ from .simulation import (
     resume_simulation,
 )
 
-__all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "ensure_run", "check_run_case", "measured_cost",
-           "branch_origin", "run_folder_case", "working_pid", "RunFolderBusy", "BRANCH_FIXED"]
+__all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "ensure_run", "run_folder_case", "BRANCH_FIXED"]
 
-CHECKPOINT = "checkpoint.npz"
-FRAMES = "frames.h5"
-CASE_FILE = "case.resolved.toml"
-
-
-class RunFolderBusy(FileExistsError):
-    """Another process is working in the run folder."""
+CHECKPOINT = RunFolder.CHECKPOINT  # fluidbed.bench reads a source run's checkpoint by this name
 
 
 RUNS = Path("runs")
@@ -83,66 +63,17 @@ def default_outdir(case: Case) -> Path:
     return RUNS / f"{case.name}-{k}"
 
 
-def _log(outdir: Path, message: str) -> None:
-    with open(outdir / "log.txt", "a", encoding="utf-8") as f:
-        f.write(f"{wallclock.strftime('%Y-%m-%d %H:%M:%S')} {message}\n")
-
-
-def _resolved_toml(case: Case) -> str:
-    data = json.loads(case.model_dump_json(exclude_none=True))
-    return tomli_w.dumps(data)
-
-
-def _lock(outdir: Path):
-    """Hold an advisory lock on RUN/.lock for this process's lifetime (released when it dies)."""
-    import fcntl
-
-    f = open(outdir / ".lock", "a+")
-    try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.seek(0)
-        pid = f.read().strip() or "?"
-        f.close()
-        raise RunFolderBusy(f"{outdir}: another fluidbed process (pid {pid}) is working in this run folder") from None
-    f.seek(0)
-    f.truncate()
-    f.write(str(os.getpid()))
-    f.flush()
-    return f
-
-
-def working_pid(outdir: str | Path) -> int | None:
-    """The pid of another process working in the run folder (holding ``RUN/.lock``), or None."""
-    import fcntl
-
-    try:
-        f = open(Path(outdir) / ".lock")
-    except OSError:
-        return None
-    with f:
-        try:
-            fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
-        except OSError:
-            text = f.read().strip()
-            pid = int(text) if text.isdigit() else -1
-            return None if pid == os.getpid() else pid
-        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-    return None
-
-
-def _interrupted(outdir: Path, exc: KeyboardInterrupt) -> Interrupted:
+def _interrupted(folder: RunFolder, exc: KeyboardInterrupt) -> Interrupted:
     """The :class:`Interrupted` to raise for a signal outside the time loop, saying how to go on (logged)."""
     signum = signal_of(exc)
     name = signal.Signals(signum).name
-    checkpoint = outdir / CHECKPOINT
-    if checkpoint.exists():
-        message = f"stopped by a signal ({name}); {_kept(checkpoint)}: resume with --resume {outdir}"
+    if (folder / folder.CHECKPOINT).exists():
+        message = f"stopped by a signal ({name}); {_kept(folder)}: resume with --resume {folder.path}"
     else:
         message = (f"stopped by a signal ({name}) before the first checkpoint (while the bed was being made); "
-                   f"start it again with --resume {outdir} or the same command")
-    _log(outdir, message)
-    return Interrupted(signum, f"{outdir}: {message}")
+                   f"start it again with --resume {folder.path} or the same command")
+    folder.log(message)
+    return Interrupted(signum, f"{folder.path}: {message}")
 
 
 def _check_t_end(t_end: float | None) -> None:
@@ -176,20 +107,23 @@ def run_case(case: Case, outdir: Path, t_end: float | None = None, progress: boo
     _check_t_end(t_end)
     case = _with_t_end(case, t_end)
     scaled = preflight(case)
-    outdir, lock = _new_folder(outdir, case)
+    folder = RunFolder(outdir)
+    lock = folder.claim(case)
     try:
-        _write_case(outdir, case, scaled)
+        folder.write_case(case, report(scaled))
+        leg = folder.begin_leg("run", 0.0, case.device)
         t_end = case.time.t_end
-        _log(outdir, f"fluidbed {__version__}: case {case.name}, K = {scaled.K:g}, method {scaled.method}, "
-                     f"t_end = {t_end} s")
-        _warn(outdir, scaled, stream)
+        folder.log(f"fluidbed {__version__}: case {case.name}, K = {scaled.K:g}, method {scaled.method}, "
+                   f"t_end = {t_end} s")
+        _warn(folder, scaled, stream)
         t0 = wallclock.monotonic()
         settle = StepProgress("making the packed bed (kept for later runs)", stream) if progress else None
         sim = Simulation(scaled, use_cache=use_cache, progress=settle)
-        _log(outdir, f"packed bed of {sim.dem.n} particles ready in {wallclock.monotonic() - t0:.1f} s")
-        return _drive(sim, outdir, t_end, progress, figures, stream=stream)
+        leg.bed_wall_s = wallclock.monotonic() - t0
+        folder.log(f"packed bed of {sim.dem.n} particles ready in {leg.bed_wall_s:.1f} s")
+        return _drive(sim, folder, leg, t_end, progress, figures, stream=stream)
     except KeyboardInterrupt as exc:
-        raise _interrupted(outdir, exc) from None
+        raise _interrupted(folder, exc) from None
     finally:
         lock.close()
 
@@ -208,22 +142,22 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
     """
     from .checks import preflight
 
-    outdir = Path(outdir)
+    folder = RunFolder(outdir)
     _check_t_end(t_end)
-    if outdir.is_dir() and (outdir / CASE_FILE).exists() and not (outdir / CHECKPOINT).exists():
-        data = run_folder_case(outdir)
+    if folder.path.is_dir() and (folder / folder.CASE).exists() and not (folder / folder.CHECKPOINT).exists():
+        data = folder.case_data()
         if device is not None:
             data["device"] = device
         case = case_from_dict(data)
-        origin = branch_origin(outdir)
+        origin = folder.branch_origin()
         if origin is not None:
             return branch_run(origin[0], case, outdir, t_end=t_end, progress=progress, figures=figures,
                               stream=stream)
         return run_case(case, outdir, t_end=t_end, progress=progress, figures=figures, stream=stream)
-    checkpoint = _checkpoint_of(outdir)
-    lock = _lock(outdir)
+    checkpoint = _checkpoint_of(folder)
+    lock = folder.lock()
     try:
-        data = run_folder_case(outdir)
+        data = folder.case_data()
         recorded = case_from_dict(data).time.t_end
         changed = []
         if device is not None and device != data.get("device", "cpu"):
@@ -239,32 +173,23 @@ def resume_run(outdir: Path, t_end: float | None = None, progress: bool = True, 
         if t_end < min(t_now, recorded) - 1e-9:  # the last step may overshoot the recorded end a little
             raise CaseError(f"--t-end = {t_end} s: the run in {outdir} is at t = {t_now:.6g} s already "
                             "(allowed: a later time)")
-        finished = _finished_summary(outdir, t_now)
+        finished = folder.finished_summary(t_now)
         if t_end <= t_now + 1e-9 and finished is not None:
             return dict(finished, already_finished=True, t_end=t_end)
         if changed:
-            (outdir / CASE_FILE).write_text(_resolved_toml(case), encoding="utf-8")
-            _log(outdir, "; ".join(changed))
+            folder.write_case(case)
+            folder.log("; ".join(changed))
         sim = Simulation(scaled, bed=_checkpoint_bed(state, checkpoint))
-        frames = _frame_reporter(case, outdir)
-        _keep_readable(frames, outdir)
+        frames = _frame_reporter(case, folder)
+        _keep_readable(frames, folder)
         resume_simulation(sim, checkpoint, frames)
-        _log(outdir, f"resumed at t = {sim.time:.6g} s towards t_end = {t_end} s")
-        return _drive(sim, outdir, t_end, progress, figures, frames=frames, stream=stream)
+        folder.log(f"resumed at t = {sim.time:.6g} s towards t_end = {t_end} s")
+        leg = folder.begin_leg("resume", sim.time, case.device)
+        return _drive(sim, folder, leg, t_end, progress, figures, frames=frames, stream=stream)
     except KeyboardInterrupt as exc:
-        raise _interrupted(outdir, exc) from None
+        raise _interrupted(folder, exc) from None
     finally:
         lock.close()
-
-
-def _finished_summary(outdir: Path, t_now: float) -> dict | None:
-    """The summary.json of a run that finished at the checkpoint's time ``t_now`` [s], or None."""
-    try:
-        summary = json.loads((outdir / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    done = isinstance(summary, dict) and summary.get("finished") is True
-    return summary if done and abs(float(summary.get("time", -1.0)) - t_now) <= 1e-9 else None
 
 
 BRANCH_FIXED = ("domain.", "particles.", "similarity.", "gas.enabled")
@@ -281,19 +206,19 @@ def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = Non
     spring or ``time.steps_per_contact`` takes effect); a new gas grid gets the checkpoint's gas
     fields interpolated onto it (:func:`fluidbed.coupling.regrid_gas_state`); everything else --
     particles, contact history, simulated time -- is the checkpoint's. Frames start at the checkpoint's
-    time; the log names the source and the changed keys. Without changes the branch continues the
-    source exactly as ``resume_run`` would (bit for bit with one thread).
+    time; the branch's first leg records the source, the branch time and the changed keys
+    (:meth:`RunFolder.branch_origin <fluidbed.io.run_folder.RunFolder.branch_origin>`). Without changes the
+    branch continues the source exactly as ``resume_run`` would (bit for bit with one thread).
     """
     from .checks import preflight
 
-    source = Path(source)
+    source = RunFolder(source)
     _check_t_end(t_end)
     checkpoint = _checkpoint_of(source)
-    source_case = case_from_dict(run_folder_case(source))
-    changes = case_differences(case, source_case)
+    changes = source.differences(case)
     fixed = [(k, new, old) for k, new, old in changes if k.startswith(BRANCH_FIXED)]
     if fixed:
-        keys = "; ".join(f"{k} = {old!r} in {source}, {new!r} requested" for k, new, old in fixed)
+        keys = "; ".join(f"{k} = {old!r} in {source.path}, {new!r} requested" for k, new, old in fixed)
         raise CaseError(f"a branch keeps the particles, the domain and the similarity settings of its source ({keys}); "
                         f"start a new run for these")
     case = _with_t_end(case, t_end)
@@ -304,12 +229,14 @@ def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = Non
     if t_end <= t_start:
         raise CaseError(f"--t-end = {t_end} s: the branch starts at the checkpoint's t = {t_start:.6g} s "
                         f"(allowed: a time after it)")
-    outdir, lock = _new_folder(outdir, case)
+    folder = RunFolder(outdir)
+    lock = folder.claim(case)
     try:
-        _write_case(outdir, case, scaled)
+        folder.write_case(case, report(scaled))
+        leg = folder.begin_leg("branch", t_start, case.device, source=source.path, changes=changes)
         changed = ", ".join(f"{k} {old!r} -> {new!r}" for k, new, old in changes) or "no keys changed"
-        _log(outdir, f"fluidbed {__version__}: case {case.name}, K = {scaled.K:g}, method {scaled.method}, "
-                     f"branched from {source} at t = {t_start:.6g} s ({changed}) towards t_end = {t_end} s")
+        folder.log(f"fluidbed {__version__}: case {case.name}, K = {scaled.K:g}, method {scaled.method}, "
+                   f"branched from {source.path} at t = {t_start:.6g} s ({changed}) towards t_end = {t_end} s")
         sim = Simulation(scaled, bed=_checkpoint_bed(state, checkpoint))
         dt = sim.dem.dt  # the new case's step; the checkpoint carries the source's
         try:
@@ -317,32 +244,27 @@ def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = Non
         except (KeyError, ValueError) as exc:
             raise CheckpointError(f"{checkpoint}: does not match the branch's case ({exc})") from None
         sim.dem.dt = dt
-        _warn(outdir, scaled, stream)
-        return _drive(sim, outdir, t_end, progress, figures, stream=stream)
+        _warn(folder, scaled, stream)
+        return _drive(sim, folder, leg, t_end, progress, figures, stream=stream)
     except KeyboardInterrupt as exc:
-        raise _interrupted(outdir, exc) from None
+        raise _interrupted(folder, exc) from None
     finally:
         lock.close()
 
 
 def run_folder_case(outdir: Path) -> dict:
-    """The case of a run folder (its ``case.resolved.toml``) as a dictionary."""
-    path = Path(outdir) / CASE_FILE
-    if not path.exists():
-        raise FileNotFoundError(f"{outdir}: no {CASE_FILE}; this is not a fluidbed run folder")
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise CaseError(f"{path}: not a readable case ({exc})") from None
+    """The case of a run folder as a dictionary (:meth:`RunFolder.case_data
+    <fluidbed.io.run_folder.RunFolder.case_data>`; fluidbed.bench reads a source run's case here)."""
+    return RunFolder(outdir).case_data()
 
 
-def _checkpoint_of(outdir: Path) -> Path:
-    if not outdir.is_dir():
-        raise FileNotFoundError(f"{outdir}: no such run folder")
-    checkpoint = outdir / CHECKPOINT
+def _checkpoint_of(folder: RunFolder) -> Path:
+    if not folder.path.is_dir():
+        raise FileNotFoundError(f"{folder.path}: no such run folder")
+    checkpoint = folder / folder.CHECKPOINT
     if not checkpoint.exists():
-        raise FileNotFoundError(f"{outdir}: no {CHECKPOINT} to start from (the run stopped before its first "
-                                "checkpoint; start it again)")
+        raise FileNotFoundError(f"{folder.path}: no {folder.CHECKPOINT} to start from (the run stopped before its "
+                                "first checkpoint; start it again)")
     return checkpoint
 
 
@@ -354,159 +276,53 @@ def _checkpoint_bed(state: dict, checkpoint: Path) -> PackedBed:
         raise CheckpointError(f"{checkpoint}: not a fluidbed checkpoint (no {exc})") from None
 
 
-def _new_folder(outdir: Path, case: Case):
-    """(folder, its lock) for a new run of ``case``: ``outdir`` made, or found empty, or holding a start of
-    ``case`` that stopped before its first checkpoint (cleared but for its log, which goes on)."""
-    outdir = Path(outdir)
-    if outdir.exists() and not _startable(outdir, case):
-        raise FileExistsError(f"{outdir}: the output folder exists and is not empty (use --resume to continue a run)")
-    outdir.mkdir(parents=True, exist_ok=True)
-    lock = _lock(outdir)
-    try:
-        if not _startable(outdir, case):  # another process started a run here meanwhile
-            raise FileExistsError(f"{outdir}: the output folder exists and is not empty (use --resume to continue "
-                                  "a run)")
-        stale = [p for p in outdir.iterdir() if p.name not in (".lock", "log.txt")]
-        if stale:
-            _log(outdir, "starting again: the previous start stopped before its first checkpoint")
-            for p in stale:
-                shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
-    except BaseException:
-        lock.close()
-        raise
-    return outdir, lock
-
-
-def _startable(outdir: Path, case: Case) -> bool:
-    """``outdir`` is an empty folder, or holds a start of ``case`` that stopped before its first checkpoint."""
-    if not outdir.is_dir():
-        return False
-    names = {p.name for p in outdir.iterdir()} - {".lock"}
-    if not names:
-        return True
-    if CHECKPOINT in names or CASE_FILE not in names:
-        return False
-    try:
-        differences = case_differences(case, case_from_dict(run_folder_case(outdir)))
-    except CaseError:  # a case file torn by a kill at the very start
-        return True
-    return all(key == "device" for key, _, _ in differences)  # nothing ran on either device yet
-
-
-def _warn(outdir: Path, scaled, stream=None) -> None:
+def _warn(folder: RunFolder, scaled, stream=None) -> None:
     """Say, on ``stream`` (stderr) and in the log, when the gas cannot fluidize the bed (U0 < U_mf)."""
     from .similarity import fluidization_warning
 
     warning = fluidization_warning(scaled)
     if warning is not None:
-        _log(outdir, f"warning: {warning}")
+        folder.log(f"warning: {warning}")
         print(f"fluidbed: warning: {warning}", file=stream or sys.stderr)
 
 
-def _write_case(outdir: Path, case: Case, scaled) -> None:
-    (outdir / CASE_FILE).write_text(_resolved_toml(case), encoding="utf-8")
-    (outdir / "scale.json").write_text(json.dumps(report(scaled), indent=2), encoding="utf-8")
-
-
 # ---------------------------------------------------------------------------- runs driven to a time
-def check_run_case(case: Case, run_dir: str | Path) -> None:
-    """Raise CaseError naming the differing keys when ``run_dir`` holds another case than ``case``."""
-    run_dir = Path(run_dir)
-    if not run_dir.exists():
-        raise FileNotFoundError(f"{run_dir}: no such run folder")
-    if not (run_dir / CASE_FILE).exists():
-        raise FileNotFoundError(f"{run_dir}: not a fluidbed run folder (no {CASE_FILE}); choose another run folder")
-    diff = case_differences(case, case_from_dict(run_folder_case(run_dir)))
-    if diff:
-        keys = "; ".join(f"{k} = {b!r} in the run, {a!r} requested" for k, a, b in diff)
-        raise CaseError(f"{run_dir}: the run folder holds another case ({keys}); ask for the run's case "
-                        "or choose another run folder")
-
-
 def ensure_run(case: Case, run_dir: str | Path, t_end: float | None = None, progress: bool = True,
                figures: bool = True) -> dict:
     """Start, continue or leave the run of ``case`` in ``run_dir`` so that it reaches ``t_end`` [s].
 
-    A new or empty folder gets a new run, and so does a folder with the same case
-    (:func:`check_run_case`) whose run stopped before its first checkpoint; one with a checkpoint
-    is resumed unless its checkpoint has reached ``t_end`` already, then it is left alone.
-    ``t_end`` defaults to the case's ``time.t_end``. Returns {"action": "ran" | "resumed" | "none",
-    "time" [s], "finished", "stopped_by" (the signal's name, or None)}.
+    As :meth:`RunFolder.state <fluidbed.io.run_folder.RunFolder.state>` finds the folder: a new or empty
+    folder, or one of the same case whose run stopped before its first checkpoint, gets a new run; one
+    with a checkpoint is resumed unless its checkpoint has reached ``t_end`` already, then it is left
+    alone; a folder of another case is refused (CaseError naming the keys). ``t_end`` defaults to the
+    case's ``time.t_end``. Returns {"action": "ran" | "resumed" | "none", "time" [s], "finished",
+    "stopped_by" (the signal's name, or None)}.
     """
-    run_dir = Path(run_dir)
+    folder = RunFolder(run_dir)
     _check_t_end(t_end)
     t_end = case.time.t_end if t_end is None else float(t_end)
-    if not run_dir.exists() or (run_dir.is_dir() and all(p.name == ".lock" for p in run_dir.iterdir())):
-        summary, action = run_case(case, run_dir, t_end=t_end, progress=progress, figures=figures), "ran"
+    state = folder.state(case, t_end)
+    if state == "done":
+        return {"action": "none", "time": folder.checkpoint_time(), "finished": True, "stopped_by": None}
+    if state == "new":
+        summary, action = run_case(case, folder.path, t_end=t_end, progress=progress, figures=figures), "ran"
     else:
-        check_run_case(case, run_dir)
-        if not (run_dir / CHECKPOINT).exists():  # stopped before its first checkpoint: start it again
-            summary, action = run_case(case, run_dir, t_end=t_end, progress=progress, figures=figures), "ran"
-        else:
-            time = float(read_checkpoint(run_dir / CHECKPOINT)["time"])
-            if time >= t_end - 1e-9:
-                return {"action": "none", "time": time, "finished": True, "stopped_by": None}
-            summary = resume_run(run_dir, t_end, progress=progress, figures=figures, device=case.device)
-            action = "resumed"
+        summary = resume_run(folder.path, t_end, progress=progress, figures=figures, device=case.device)
+        action = "resumed"
     return {"action": action, "time": summary["time"], "finished": summary["finished"],
             "stopped_by": summary.get("stopped_by")}
 
 
-_BRANCH_LINE = re.compile(r"branched from (.+?) at t = (\S+) s \((.*)\) towards t_end")
-
-
-def branch_origin(run_dir: str | Path) -> tuple[Path, float, str] | None:
-    """(source run folder, branch time [s], the changes as logged) of a branch made by ``fluidbed run --from``,
-    read from its log.txt; None for a folder that is not a branch."""
-    log = Path(run_dir) / "log.txt"
-    m = _BRANCH_LINE.search(log.read_text(encoding="utf-8")) if log.exists() else None
-    return None if m is None else (Path(m[1]), float(m[2]), m[3])
-
-
-_STAMP = r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d "
-_NEW_LEG = re.compile(_STAMP + r"fluidbed \S+: case (?!.*branched from)")
-_RESUMED = re.compile(_STAMP + r"(?:resumed|fluidbed \S+: case .*branched from .*) at t = (\S+) s ")
-_BED = re.compile(_STAMP + r"packed bed of \d+ particles ready in (\S+) s")
-_END = re.compile(_STAMP + r"(finished|stopped|failed)\b.*? at t = (\S+) s after (\S+) s wall time")
-
-
-def measured_cost(log_text: str) -> dict:
-    """Wall time per simulated second of a run from its ``log.txt``.
-
-    A leg starts at a new run (t = 0), a resume ("resumed at t = X s") or a branch ("branched from
-    RUN at t = X s") and ends at its "finished", "stopped by a signal" or "failed ... at t = X s
-    after W s wall time" line; each leg adds its wall time W [s] and the simulated time it covered
-    [s] (a part redone after a failure counts twice, as it cost twice). Making the bed is not in W
-    and is reported apart (``bed_wall_s``). Legs without an end line (a killed process) are counted
-    in ``open_legs``.
-    """
-    legs, start, bed, open_legs = [], None, 0.0, 0
-    for line in log_text.splitlines():
-        new, resumed = _NEW_LEG.match(line), _RESUMED.match(line)
-        if new or resumed:
-            open_legs += start is not None
-            start = float(resumed[1]) if resumed else 0.0
-        elif m := _BED.match(line):
-            bed += float(m[1])
-        elif (m := _END.match(line)) and start is not None:
-            legs.append({"end": m[1], "t_start": start, "t_end": float(m[2]), "wall_s": float(m[3])})
-            start = None
-    open_legs += start is not None
-    wall = sum(leg["wall_s"] for leg in legs)
-    simulated = sum(leg["t_end"] - leg["t_start"] for leg in legs)
-    return {"legs": legs, "wall_s": wall, "simulated_s": simulated, "bed_wall_s": bed, "open_legs": open_legs,
-            "wall_per_simulated_s": wall / simulated if simulated > 0 else None}
-
-
-def _frame_reporter(case: Case, outdir: Path) -> FrameReporter:
+def _frame_reporter(case: Case, folder: RunFolder) -> FrameReporter:
     vtk = None
     if case.output.vtk:
         from .io.vtk import VTKWriter
-        vtk = VTKWriter(outdir / "vtk")
-    return FrameReporter(outdir / FRAMES, case.time.frame_interval, case.time.particle_frame_interval, vtk=vtk)
+        vtk = VTKWriter(folder / folder.VTK)
+    return FrameReporter(folder / folder.FRAMES, case.time.frame_interval, case.time.particle_frame_interval,
+                         vtk=vtk)
 
 
-def _keep_readable(frames: FrameReporter, outdir: Path) -> None:
+def _keep_readable(frames: FrameReporter, folder: RunFolder) -> None:
     """A frame file a killed process left unreadable is moved aside (a new one starts at the checkpoint)."""
     path = frames.file.path
     if not path.exists():
@@ -515,20 +331,20 @@ def _keep_readable(frames: FrameReporter, outdir: Path) -> None:
         frames.file.counts()
     except (FrameWriteError, OSError, KeyError) as exc:
         k = 1
-        while (aside := outdir / f"frames.unreadable-{k}.h5").exists():
+        while (aside := folder / f"frames.unreadable-{k}.h5").exists():
             k += 1
         os.replace(path, aside)
         message = (f"warning: {path} could not be read ({exc}); moved to {aside.name}, "
                    "new frames start at the checkpoint")
-        _log(outdir, message)
+        folder.log(message)
         print(f"fluidbed: {message}", file=sys.stderr)
 
 
-def _drive(sim: Simulation, outdir: Path, t_end: float, progress: bool, figures: bool,
+def _drive(sim: Simulation, folder: RunFolder, leg: Leg, t_end: float, progress: bool, figures: bool,
            frames: FrameReporter | None = None, stream=None) -> dict:
     case = sim.scaled.case
-    frames = frames or _frame_reporter(case, outdir)
-    checkpoints = CheckpointReporter(outdir / CHECKPOINT, case.output.checkpoint_minutes, frames)
+    frames = frames or _frame_reporter(case, folder)
+    checkpoints = CheckpointReporter(folder / folder.CHECKPOINT, case.output.checkpoint_minutes, frames)
     steps0, wall0 = sim.dem.n_steps, wallclock.monotonic()
     try:
         sim.add_reporter(frames)
@@ -537,46 +353,41 @@ def _drive(sim: Simulation, outdir: Path, t_end: float, progress: bool, figures:
             sim.add_reporter(ProgressReporter(t_end, stream=stream))
         finished = sim.run(t_end)
         if sim.stop_reason is not None:  # a reporter stopped the run and a checkpoint was written
-            raise FrameWriteError(f"{sim.stop_reason}; the run stopped: continue it with --resume {outdir}")
+            raise FrameWriteError(f"{sim.stop_reason}; the run stopped: continue it with --resume {folder.path}")
     except (SimulationUnstable, CheckpointError, FrameWriteError) as exc:
         wall = wallclock.monotonic() - wall0
-        kept = _kept(outdir / CHECKPOINT)
-        _log(outdir, f"failed at t = {sim.time:.6g} s after {wall:.1f} s wall time: {exc}; {kept}")
-        summary = _summary(sim, outdir, wall, sim.dem.n_steps - steps0, False)
+        kept = _kept(folder)
+        leg.end("failed", sim.time, wall, sim.dem.n_steps - steps0, sim.dem.n)
+        folder.log(f"failed at t = {sim.time:.6g} s after {wall:.1f} s wall time: {exc}; {kept}")
+        summary = _summary(sim, folder, wall, sim.dem.n_steps - steps0, False)
         summary["error"] = str(exc)
-        _write_summary(outdir, summary)
+        folder.write_summary(summary)
         raise type(exc)(f"{exc}; {kept}") from None
     wall = wallclock.monotonic() - wall0
-    summary = _summary(sim, outdir, wall, sim.dem.n_steps - steps0, finished)
+    leg.end("finished" if finished else "interrupted", sim.time, wall, sim.dem.n_steps - steps0, sim.dem.n)
+    summary = _summary(sim, folder, wall, sim.dem.n_steps - steps0, finished)
     if not finished:
         summary["stopped_by"] = signal.Signals(sim.stop_signal).name
-    _write_summary(outdir, summary)
-    _log(outdir, ("finished" if finished else f"stopped by a signal ({summary['stopped_by']}); resume with --resume")
-         + f" at t = {sim.time:.6g} s after {wall:.1f} s wall time")
+    folder.write_summary(summary)
+    folder.log(("finished" if finished else f"stopped by a signal ({summary['stopped_by']}); resume with --resume")
+               + f" at t = {sim.time:.6g} s after {wall:.1f} s wall time")
     if figures and finished:
         try:
             from .analysis.figures import run_figures
-            run_figures(outdir)
+            run_figures(folder.path)
         except Exception as exc:  # noqa: BLE001 - the run is safe on disk; figures can be made again
-            _log(outdir, f"warning: the figures failed: {type(exc).__name__}: {exc}")
+            folder.log(f"warning: the figures failed: {type(exc).__name__}: {exc}")
             print(f"fluidbed: warning: the figures failed ({type(exc).__name__}: {exc}); "
                   f"the run itself is complete", file=sys.stderr)
     return summary
 
 
-def _kept(checkpoint: Path) -> str:
+def _kept(folder: RunFolder) -> str:
     try:
-        with np.load(checkpoint) as state:
-            t = float(state["time"])
-    except Exception:  # noqa: BLE001 - only for the message
+        t = folder.checkpoint_time()
+    except CheckpointError:  # only for the message
         return "no checkpoint was written before the failure"
-    return f"the last good checkpoint (t = {t:.6g} s) is kept in {checkpoint}"
-
-
-def _write_summary(outdir: Path, summary: dict) -> None:
-    tmp = outdir / ".summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    os.replace(tmp, outdir / "summary.json")
+    return f"the last good checkpoint (t = {t:.6g} s) is kept in {folder / folder.CHECKPOINT}"
 
 
 def _developed(outdir: Path) -> dict:
@@ -597,7 +408,7 @@ def _developed(outdir: Path) -> dict:
             "developed_pressure_drop_Pa": None if signals is None else signals.reference}
 
 
-def _summary(sim: Simulation, outdir: Path, wall: float, steps: int, finished: bool) -> dict:
+def _summary(sim: Simulation, folder: RunFolder, wall: float, steps: int, finished: bool) -> dict:
     scaled = sim.scaled
     case = scaled.case
     area = case.domain.lx * case.domain.ly
@@ -619,7 +430,7 @@ def _summary(sim: Simulation, outdir: Path, wall: float, steps: int, finished: b
         "fluidbed_version": __version__,
     }
     if sim.gas is not None:
-        out.update(_developed(outdir))
+        out.update(_developed(folder.path))
         out["pressure_drop_last_Pa"] = sim.pressure_drop()
         out["bed_height_last_m"] = sim.bed_height()
         balance = sim.coupling.momentum_balance()

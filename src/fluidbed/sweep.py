@@ -40,10 +40,13 @@ file: ``gas.u0=1.5__similarity.K=2``.
 Statistics: ``summary.KEY`` (the run's summary.json), ``analysis.A.B`` (the analysis summary),
 ``scale.KEY`` (scale.json) or a bare ``KEY`` (summary.json, else the analysis summary).
 
-Resilience: a case whose folder holds a finished run (and finished analyses with the same
-options) is not submitted again; a task that dies with its worker is rescheduled by Dask and
-resumes from the case's ``checkpoint.npz``; a case whose own input is bad (validation, a bed
-that does not fit, an unstable run) is reported with its error and the other cases go on.
+Resilience: a case whose folder holds its run at t_end (and finished analyses with the same
+options) is not submitted again; one whose run is not there yet continues it (the same case and
+how far its run is: :meth:`fluidbed.io.run_folder.RunFolder.state`, the runner's rule; a folder
+of another case is reported with the keys that differ); a task that dies with its worker is
+rescheduled by Dask and resumes from the case's checkpoint; a case whose own input is bad
+(validation, a bed that does not fit, an unstable run) is reported with its error and the other
+cases go on.
 The output folder must be visible to the workers under the same path (one machine, or a
 shared file system).
 """
@@ -62,7 +65,6 @@ import shutil
 import sys
 import threading
 import time as wallclock
-import tomllib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,6 +73,7 @@ from typing import Any, Callable, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .case import Case, CaseError, case_from_dict, editable, embedded_cases, load_embedded, read_toml, set_key
+from .io.run_folder import RunFolder
 
 __all__ = [
     "SweepError",
@@ -573,44 +576,6 @@ def _write_json(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def _comparable(case: Case) -> dict:
-    data = json.loads(case.model_dump_json())
-    for k in ("name", "description", "output"):
-        data.pop(k, None)
-    return data
-
-
-def _first_difference(a: Any, b: Any, prefix: str = "") -> str | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(a) + [k for k in b if k not in a]:
-            d = _first_difference(a.get(k), b.get(k), f"{prefix}{k}.")
-            if d:
-                return d
-        return None
-    return None if a == b else f"{prefix[:-1]}: the folder has {a!r}, the sweep asks for {b!r}"
-
-
-def _case_state(outdir: Path, case: Case) -> str:
-    """"new", "partial" (a checkpoint to resume from) or "done"; raises ValueError for a foreign run."""
-    resolved = outdir / "case.resolved.toml"
-    if not resolved.exists():
-        return "new"
-    try:
-        old = case_from_dict(tomllib.loads(resolved.read_text(encoding="utf-8")))
-    except (OSError, ValueError, tomllib.TOMLDecodeError):
-        return "new"  # torn at the very start of a run
-    diff = _first_difference(_comparable(old), _comparable(case))
-    if diff:
-        raise CaseError(f"{outdir} holds a run of another case ({diff}); remove the folder or choose "
-                        "another output folder")
-    summary = _read_json(outdir / "summary.json")
-    if summary is not None and summary.get("finished") is True:
-        return "done"
-    if (outdir / "checkpoint.npz").exists():
-        return "partial"
-    return "new"
-
-
 def _analysis_dir(outdir: Path, row: SweepRow | dict) -> Path:
     aid = row.analysis_id if isinstance(row, SweepRow) else row["analysis_id"]
     return outdir / ("analysis" if aid is None else f"analysis-{aid}")
@@ -646,8 +611,9 @@ def _lookup(doc: Any, parts: list[str]) -> Any:
 def collect_statistics(case_dir: str | Path, analysis_dir: str | Path | None, statistics: list[str]) -> dict:
     """The chosen statistics of one row, read from its folders (None where a value is missing)."""
     case_dir = Path(case_dir)
-    summary = _read_json(case_dir / "summary.json") or {}
-    scale_doc = _read_json(case_dir / "scale.json") or {}
+    folder = RunFolder(case_dir)
+    summary = folder.summary() or {}
+    scale_doc = _read_json(folder / folder.SCALE) or {}
     analysis = _read_json(Path(analysis_dir) / "summary.json") if analysis_dir is not None else None
     out = {}
     for name in statistics:
@@ -693,14 +659,15 @@ def _simulate(job: dict, result: dict) -> None:
 
     outdir = Path(job["outdir"])
     case = case_from_dict(job["case"])
-    state = _case_state(outdir, case)
+    state = RunFolder(outdir).state(case)
     result["state_before"] = state
     if state == "done":
         return
     summary = None
     if state == "partial":
         try:
-            summary = resume_run(outdir, progress=False, figures=job["figures"])
+            summary = resume_run(outdir, t_end=case.time.t_end, progress=False, figures=job["figures"],
+                                 device=case.device)
             result["resumed"] = True
         except CheckpointError as exc:  # unreadable checkpoint: start again
             result["notes"].append(f"checkpoint not usable ({_one_line(exc)}); restarted from t = 0")
@@ -857,9 +824,9 @@ def _finished_locally(sweep: Sweep, sc: SweepCase) -> dict | None:
     """The rows of a case whose run and analyses are already in its folder, else None."""
     outdir = sweep.output / sc.id
     try:
-        if _case_state(outdir, sc.case) != "done":
+        if RunFolder(outdir).state(sc.case) != "done":
             return None
-    except ValueError:
+    except (ValueError, FileNotFoundError):
         return None  # the task reports the foreign folder
     rows = {}
     for r in sc.rows:

@@ -548,7 +548,8 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
     stopped by a signal continues where it stopped (:func:`fluidbed.runner.ensure_run`).
     """
     from .io.checkpoint import read_checkpoint
-    from .runner import ensure_run, measured_cost
+    from .io.run_folder import RunFolder
+    from .runner import ensure_run
 
     _, info = _bed_info(K, method, bed_spec, log)  # makes (or finds) the cached bed the run starts from
     weight = info["weight_Pa"]
@@ -560,9 +561,10 @@ def _fluidized(K: float, method: str, u_f: float, window: float, startup: float,
     if not run["finished"]:
         raise ValidationStopped(run_dir, run["time"], run["stopped_by"])
     load_after, uptime_after = load_average(), uptime()
-    state = read_checkpoint(Path(run_dir) / "checkpoint.npz")
+    folder = RunFolder(run_dir)
+    state = read_checkpoint(folder / folder.CHECKPOINT)
     steps, gas_steps, t_run = int(state["dem_n_steps"]), int(state["n_advances"]), float(state["time"])
-    cost = measured_cost((Path(run_dir) / "log.txt").read_text(encoding="utf-8"))
+    cost = folder.cost()
     wall = cost["wall_s"]
     n = info["count"]
     stats = _window_stats(run_dir, info, u_f, info["gas_density"], info["gas_head_Pa"], startup, t_end,
@@ -591,9 +593,10 @@ def _branch(branch: Path, runs: dict, outdir: Path, log: Callable[[str], None], 
     """The fluidized numbers of a sensitivity branch of one of the fluidized runs (``fluidbed run --from``),
     from ``settle`` [s] after its branch point to its end, beside its source over the same interval when
     the source covers it (JSON-ready)."""
-    from .runner import branch_origin, run_folder_case
+    from .io.run_folder import RunFolder
 
-    origin = branch_origin(branch)
+    folder = RunFolder(branch)
+    origin = folder.branch_origin()
     sources = {(outdir / "runs" / f"K{k[0]:g}_{k[1]}").resolve(): k for k in runs}
     if origin is None or origin[0].resolve() not in sources:
         raise CaseError(f"--sensitivity {branch}: not a branch of a fluidized run of this validation (make one "
@@ -601,9 +604,9 @@ def _branch(branch: Path, runs: dict, outdir: Path, log: Callable[[str], None], 
     source, t_branch, changes = origin
     key = sources[source.resolve()]
     info = runs[key]
-    case = case_from_dict(run_folder_case(branch))
+    case = folder.case()
     scaled = scale(case)
-    t_stop = float(json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"])
+    t_stop = float(folder.summary(required=True)["time"])
     t_start = t_branch + settle
     stats = _window_stats(branch, info, case.gas.u0, scaled.gas_density, scaled.gas_density * G * case.domain.lz,
                           t_start, t_stop)

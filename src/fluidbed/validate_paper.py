@@ -6,7 +6,7 @@ then analysed by :func:`fluidbed.analysis.report.analyze_run` (bubbles with eps 
 crossing 0.8 m with D_b >= 0.13 m, after a start-up transient) and reported next to the paper:
 
 - Table 2: particle counts, time steps and cost at K = 1, 4, 8, 16, 32, with this run's measured
-  wall time per simulated second (all legs of the run, from its ``log.txt``);
+  wall time per simulated second (all legs of the run, from its ``legs.jsonl``);
 - Table 3: mean bubble diameter, rise velocity and frequency against the experiment and the
   paper's K = 4 and K = 16, accepted when within 15 % of the experiment;
 - Darton's bubble diameter and the consistency number f_b (pi D_b^2 / 4) / (U0 - U_mf);
@@ -29,7 +29,8 @@ from typing import Sequence
 from .analysis.report import analyze_run, velocity_window_problem
 from .case import Case, CaseError
 from .correlations import G, bubble_diameter_darton, umf_wen_yu
-from .runner import FRAMES, _lock, branch_origin, check_run_case, ensure_run, measured_cost
+from .io.run_folder import RunFolder
+from .runner import ensure_run
 from .similarity import DEM_THROUGHPUT, report, scale
 from .machine import load_average, machine_info, uptime
 from .validate import PAPER_COUNT, PAPER_KS, PAPER_LOADS, _frac
@@ -239,7 +240,7 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
 
     Each branch is analysed from ``settle`` [s] after its branch point to its end, and set beside the
     validation run over a window of the same length just before the branch point (when the validation
-    run ends there (within 1 ms: the log gives 6 digits), as it does when the branches start from its
+    run ends there (within 1 ms), as it does when the branches start from its
     final checkpoint). Returns
     {"settle", "reference" (None or {"t_start", "t_end", "bubbles"}), "branches": [{"run", "changes",
     "t_branch", "t_start", "t_end", "bubbles", "pressure_drop", "cost"}]}; the analyses go to
@@ -248,29 +249,27 @@ def sensitivity(case: Case, run_dir: str | Path, branches: Sequence[str | Path],
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     rows = []
     for branch in map(Path, branches):
-        origin = branch_origin(branch)
+        folder = RunFolder(branch)
+        origin = folder.branch_origin()
         if origin is None:
             raise CaseError(f"--sensitivity {branch}: not a branch of a run (make one with "
                             f"fluidbed run --from {run_dir} -o {branch} --set ...)")
         source, t_branch, changes = origin
         if source.resolve() != run_dir.resolve():
             raise CaseError(f"--sensitivity {branch}: a branch of {source}, not of the validation run {run_dir}")
-        lock = _lock(branch)
-        try:
+        with folder.lock():
             analysis = analyze_run(branch, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
                                    u_mf=_real_umf(case), out_dir=out_dir / "sensitivity" / branch.name,
                                    extra_thresholds=THRESHOLDS[1:], t_start=t_branch + settle, figures=False,
                                    movie=False, velocity_window=velocity_window)
-        finally:
-            lock.close()
-        t_end = json.loads((branch / "summary.json").read_text(encoding="utf-8"))["time"]
+        t_end = folder.summary(required=True)["time"]
         bed = analysis.get("bed") or {}
         rows.append({"run": str(branch), "changes": changes, "t_branch": t_branch, "t_start": t_branch + settle,
                      "t_end": t_end, "bubbles": _bubble_row(analysis),
                      "pressure_drop": bed.get("mean_pressure_drop"),
-                     "cost": measured_cost((branch / "log.txt").read_text(encoding="utf-8"))})
+                     "cost": folder.cost()})
     reference = None
-    run_end = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["time"]
+    run_end = RunFolder(run_dir).summary(required=True)["time"]
     longest = max((r["t_end"] - r["t_start"] for r in rows), default=0.0)
     if rows and longest > 0 and all(abs(r["t_branch"] - run_end) < 1e-3 for r in rows):
         analysis = analyze_run(run_dir, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
@@ -306,30 +305,25 @@ def validate_paper(case: Case, run_dir: str | Path, out_dir: str | Path, t_end: 
     if analyze_only and t_end is not None:
         raise CaseError("--t-end cannot be given with --analyze-only (nothing is run)")
     run_dir, out_dir = Path(run_dir), Path(out_dir)
+    folder = RunFolder(run_dir)
     started = _dt.datetime.now().astimezone()
     load_start, uptime_start = load_average(), uptime()
     if analyze_only:
-        check_run_case(case, run_dir)
+        folder.check_case(case)
         run = {"action": "none (--analyze-only)", "finished": None, "stopped_by": None}
     else:
         run = ensure_run(case, run_dir, t_end, progress)
         if not run["finished"]:
             return {"run": run}
-    if not (run_dir / FRAMES).exists():
-        raise FileNotFoundError(f"{run_dir}: no {FRAMES} to analyse")
-    summary_path = run_dir / "summary.json"
-    if not summary_path.exists():
-        raise FileNotFoundError(f"{run_dir}: no summary.json (no leg of the run has ended yet)")
-    run_summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    if not (folder / folder.FRAMES).exists():
+        raise FileNotFoundError(f"{run_dir}: no {folder.FRAMES} to analyse")
+    run_summary = folder.summary(required=True)
     run["time"] = run_summary["time"]
-    lock = _lock(run_dir)  # no run may change frames.h5 under the analysis
-    try:
+    with folder.lock():  # no run may change frames.h5 under the analysis
         analysis = analyze_run(run_dir, threshold=THRESHOLDS[0], height=height, min_diameter=min_diameter,
                                u_mf=_real_umf(case), out_dir=out_dir / "analysis", extra_thresholds=THRESHOLDS[1:],
                                t_start=t_start, tracer_dt=TRACER_DT, movie=False, velocity_window=velocity_window)
-    finally:
-        lock.close()
-    cost = measured_cost((run_dir / "log.txt").read_text(encoding="utf-8"))
+    cost = folder.cost()
     bubbles = {f"{THRESHOLDS[0]:g}": analysis["bubbles"], **analysis["bubbles_other_thresholds"]}
     results = {
         "command": command or f"validate_paper(case {case.name}, {str(run_dir)!r}, {str(out_dir)!r})",
@@ -500,10 +494,10 @@ def _readme(results: dict) -> str:
         *_table2_lines(results),
         "",
         f"Estimates: N / dt / {s['dem_throughput']:.3g} particle-steps per second (`fluidbed scale`). Measured: the "
-        f"wall time of all {len(cost['legs'])} leg(s) of the run in `log.txt`, {cost['wall_s']:.4g} s, over the "
+        f"wall time of all {len(cost['legs'])} leg(s) of the run in `legs.jsonl`, {cost['wall_s']:.4g} s, over the "
         f"{cost['simulated_s']:.4g} s of simulated time they covered (making the bed, {cost['bed_wall_s']:.3g} s, "
         "not included"
-        + (f"; {cost['open_legs']} leg(s) without an end line left out" if cost["open_legs"] else "")
+        + (f"; {cost['open_legs']} leg(s) with no end recorded left out" if cost["open_legs"] else "")
         + "). The machine is shared with other work and the legs may have run at other loads than the ones noted "
         "above; the paper's loads are relative to its K = 1 run, the measured load here to the estimate at K = 1.",
         "",

@@ -35,10 +35,11 @@ from matplotlib.figure import Figure
 
 from fluidbed.analysis import load_run, probe_series, run_bed_signals, signal_spectrum
 from fluidbed.analysis.figures import plot_pressure_spectrum, plot_void_fraction_series
-from fluidbed.case import case_differences, case_from_dict, load_case
+from fluidbed.case import load_case
 from fluidbed.correlations import G
 from fluidbed.machine import load_average, machine_info
-from fluidbed.runner import branch_origin, check_run_case, ensure_run, measured_cost, run_folder_case
+from fluidbed.io.run_folder import RunFolder
+from fluidbed.runner import ensure_run
 from fluidbed.similarity import scale
 
 HERE = Path(__file__).resolve().parent
@@ -128,16 +129,17 @@ def analyse(run_dir: Path, t_start: float) -> dict:
 def other_run(case, path: Path, t_start: float) -> dict:
     """A row of the sensitivity table: a branch of the study's run from SETTLE s after its branch point,
     or a fresh run of a changed case from ``t_start``, with what differs from the study's case."""
-    origin = branch_origin(path)
+    folder = RunFolder(path)
+    origin = folder.branch_origin()
     if origin is None:
-        changes = "; ".join(f"{k} = {b!r}" for k, a, b in case_differences(case, case_from_dict(run_folder_case(path))))
+        changes = "; ".join(f"{k} = {b!r}" for k, a, b in folder.differences(case))
         kind, start = "fresh run", t_start
     else:
         source, t_branch, changes = origin
         kind, start = f"branch of {source} at t = {t_branch:.4g} s", t_branch + SETTLE
     row = analyse(path, start)
     row.pop("_series")
-    cost = measured_cost((path / "log.txt").read_text(encoding="utf-8"))
+    cost = folder.cost()
     return {"run": str(path), "kind": kind, "changes": changes or "none", **row,
             "wall_per_simulated_s": cost["wall_per_simulated_s"]}
 
@@ -146,7 +148,7 @@ def same_window(run_dir: Path, analysis: dict, rows: list[dict], cost: dict) -> 
     """This study's run over each window of its branches that ends where the run ends (the branches went
     on beside it from one of its checkpoints): the same developed bed, over the same time, without the
     change."""
-    starts = sorted({round(b["t_start"], 6) for b in rows
+    starts = sorted({b["t_start"] for b in rows
                      if b["kind"].startswith("branch") and abs(b["t_end"] - analysis["t_end"]) < 1e-3})
     out = []
     for start in starts:
@@ -323,7 +325,7 @@ def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_star
     """Run (or continue) ``case`` in ``run_dir`` to ``t_end`` [s] and write the report to ``out_dir``.
     Returns the results, or None when a signal stopped the run (it is checkpointed: call again)."""
     if analyze_only:
-        check_run_case(case, run_dir)
+        RunFolder(run_dir).check_case(case)
         run = {"action": "none (--analyze-only)"}
     else:
         run = ensure_run(case, run_dir, t_end, progress)
@@ -341,7 +343,7 @@ def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_star
                      "welch_segment": SEGMENT, "branch_settle": SETTLE},
         "case": _case_info(case), "analysis": analysis,
         "experiment": EXPERIMENT, "issue_run": ISSUE_RUN,
-        "cost": measured_cost((run_dir / "log.txt").read_text(encoding="utf-8")),
+        "cost": RunFolder(run_dir).cost(),
         "sensitivity": [other_run(case, Path(b), t_start) for b in sensitivity],
         "figures": figures(series, out_dir),
     }

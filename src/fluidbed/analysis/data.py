@@ -156,9 +156,9 @@ def load_run(
         raise
     except _READ_ERRORS as exc:
         raise _unreadable(run.run_dir, exc) from None
-    from ..runner import working_pid
+    from ..io.run_folder import RunFolder
 
-    pid = working_pid(run.run_dir)
+    pid = RunFolder(run.run_dir).working_pid()
     if pid is not None:
         ends = [float(t[-1]) for t in (run.gas_time, run.bed_time) if t is not None and t.size]
         upto = f"up to t = {max(ends):.6g} s" if ends else "none yet"
