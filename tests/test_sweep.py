@@ -4,7 +4,6 @@ is reported and the rest finish; a finished sweep is not run again)."""
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -17,19 +16,9 @@ import pytest
 
 pytest.importorskip("distributed")
 
+from fluidbed.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, build_parser, cmd_sweep, main  # noqa: E402
 from fluidbed.runner import run_case  # noqa: E402
-from fluidbed.sweep import (  # noqa: E402
-    EXIT_BAD_INPUT,
-    EXIT_FAILED,
-    EXIT_OK,
-    SweepError,
-    add_sweep_arguments,
-    collect_statistics,
-    load_sweep,
-    run_sweep,
-    sweep_command,
-    sweep_from_dict,
-)
+from fluidbed.sweep import SweepError, collect_statistics, load_sweep, run_sweep, sweep_from_dict  # noqa: E402
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "sweep_small.toml"
 
@@ -103,13 +92,13 @@ def test_bad_sweep_files(data, message):
 def test_bad_sweep_file_exit_code_and_cli_arguments(tmp_path, capsys):
     path = tmp_path / "bad.toml"
     path.write_text('base = "tsuji_small"\n[parameters]\n"gas.u0" = [1.0]\n"similarity.k" = [2]\n')
-    assert sweep_command(path, workers=2) == EXIT_BAD_INPUT
+    assert main(["sweep", str(path), "--workers", "2"]) == EXIT_BAD_INPUT
     assert "similarity.K" in capsys.readouterr().err
-    parser = argparse.ArgumentParser()
-    add_sweep_arguments(parser.add_subparsers().add_parser("sweep"))
-    args = parser.parse_args(["sweep", "s.toml", "--scheduler", "tcp://127.0.0.1:8786", "--workers", "3"])
+    assert main(["sweep", str(EXAMPLE), "--workers", "0"]) == EXIT_BAD_INPUT
+    assert capsys.readouterr().err == "fluidbed: error: --workers must be at least 1\n"
+    args = build_parser().parse_args(["sweep", "s.toml", "--scheduler", "tcp://127.0.0.1:8786", "--workers", "3"])
     assert (args.sweep, args.scheduler, args.workers, args.quiet) == ("s.toml", "tcp://127.0.0.1:8786", 3, False)
-    assert callable(args.func)
+    assert args.func is cmd_sweep
 
 
 def test_example_sweep_file_expands(tmp_path):
@@ -168,7 +157,7 @@ def test_small_sweep_completes_then_rerun_does_nothing(warm, tmp_path, capsys):
     import tomli_w
 
     path.write_text(tomli_w.dumps(data))
-    assert sweep_command(path, workers=2, output=str(out)) == EXIT_OK  # its own LocalCluster of 2 processes
+    assert main(["sweep", str(path), "--workers", "2", "-o", str(out)]) == EXIT_OK  # its own LocalCluster of 2
     err = capsys.readouterr().err
     assert "4/4 done, 0 running, 0 failed, 0 waiting" in err and "2 workers" in err
 

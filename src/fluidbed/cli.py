@@ -179,6 +179,37 @@ def cmd_scale(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    """``fluidbed sweep``: the cases of a sweep file not yet done, on Dask, then its results table. The progress
+    lines are :func:`fluidbed.sweep.run_sweep`'s (not a bar: see its ``_Progress``); a bad sweep file is a
+    ValueError, reported by :func:`main`."""
+    from .sweep import load_sweep, run_sweep
+    from .sweep.plan import one_line
+
+    sweep = load_sweep(args.sweep, output=args.output)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError("--workers must be at least 1")
+    try:
+        outcome = run_sweep(sweep, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+    except KeyboardInterrupt as exc:
+        print("fluidbed: sweep interrupted; run it again to continue (finished cases are kept, "
+              "started ones resume from their checkpoints)", file=sys.stderr)
+        return EXIT_SIGNAL_BASE + signal_of(exc)
+    except (OSError, RuntimeError) as exc:
+        print(f"fluidbed: sweep failed: {one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"sweep folder: {outcome.output}")
+    print(f"  results table: {outcome.table}")
+    if outcome.plot is not None:
+        print(f"  plot:          {outcome.plot}")
+    print(f"  rows: {outcome.n_done} done, {outcome.n_failed} failed ({outcome.n_skipped} cases already done, "
+          f"{outcome.n_ran} run)")
+    for row in outcome.rows:
+        if row["status"] != "done":
+            print(f"  FAILED {row['case_id']}: {row['error']}")
+    return outcome.exit_code
+
+
 def cmd_bench(args) -> int:
     from .bench import bench_dem
 
@@ -450,9 +481,15 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     v.set_defaults(func=cmd_validate_paper)
 
-    from .sweep import add_sweep_arguments
-
-    add_sweep_arguments(sub.add_parser("sweep", help="a parameter sweep of a case on a Dask cluster"))
+    p = sub.add_parser("sweep", help="a parameter sweep of a case on a Dask cluster")
+    p.add_argument("sweep", help="sweep file (.toml)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler, e.g. "
+                   "tcp://scheduler-host:8786 (default: a LocalCluster on this machine)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes of the LocalCluster (default: one "
+                   "per core); with --scheduler: wait for N workers before starting")
+    p.add_argument("-o", "--output", help="output folder (default: the sweep file's 'output', else ./NAME)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 
