@@ -211,7 +211,7 @@ def test_the_paper_columns_only_for_the_paper_case_at_its_height_and_filter(tmp_
     """The analysis knows no study: the paper's Table 3 comes from the paper study (paper_reference), which
     fluidbed analyze passes in, and only for the paper's case at its measuring height and size filter."""
     from fluidbed.cli import main
-    from fluidbed.validate_paper import paper_reference
+    from fluidbed.studies.paper import paper_reference
 
     _synthetic_run(tmp_path / "run", with_particles=False, name="paper_pseudo2d")
     kw = dict(figures=False, movie=False, extra_thresholds=())

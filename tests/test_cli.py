@@ -506,7 +506,7 @@ def test_bad_bench_options(tmp_path, capsys, monkeypatch, option, value):
 @pytest.mark.parametrize("command, target", [
     (["analyze", "RUN"], "fluidbed.cli.cmd_analyze"),
     (["bench", "dem", "--n", "10", "--steps", "1"], "fluidbed.bench.bench_dem"),
-    (["validate", "similarity", "-o", "OUT", "-q"], "fluidbed.validate.validate_similarity"),
+    (["validate", "similarity", "-o", "OUT", "-q"], "fluidbed.studies.similarity.validate_similarity"),
     (["sweep", "SWEEP"], "fluidbed.sweep.run_sweep"),
 ])
 def test_every_command_stopped_by_a_signal_exits_128_plus_it_with_one_line(tmp_path, capsys, monkeypatch, command,

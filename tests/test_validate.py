@@ -8,93 +8,18 @@ import numpy as np
 import pytest
 
 from fluidbed.cli import main
-from fluidbed.validate import (
-    PAPER_COUNT,
+from fluidbed.analysis.fits import fit_power_law
+from fluidbed.studies.paper import PAPER_COUNT, paper_table
+from fluidbed.studies.similarity import (
     REAL_BED,
     ValidationStopped,
-    _fluidized,
-    block_standard_error,
     default_window,
     distributor_pressure_extrapolations,
-    fit_packed_branch,
-    fit_power_law,
-    fit_step_cost,
-    paper_table,
+    fluidized_run,
     ratio_checks,
     similarity_case,
-    time_mean,
-    umf_from_fit,
 )
 from fluidbed.similarity import scale
-
-
-def test_packed_branch_fit_recovers_ergun_form_and_umf():
-    a, b = 500.0, 300.0
-    u = np.array([0.1, 0.2, 0.3])
-    fa, fb = fit_packed_branch(u, a * u + b * u**2)
-    assert (fa, fb) == pytest.approx((a, b), rel=1e-10)
-    weight = 356.0
-    umf = umf_from_fit(fa, fb, weight)
-    assert a * umf + b * umf**2 == pytest.approx(weight, rel=1e-12)
-    assert umf > 0
-
-
-def test_umf_from_fit_linear_and_none():
-    assert umf_from_fit(100.0, 0.0, 50.0) == pytest.approx(0.5)
-    assert math.isnan(umf_from_fit(-1.0, -1.0, 10.0))  # never reaches the weight
-    # a slightly negative curvature still crosses: the first crossing
-    u = umf_from_fit(1000.0, -10.0, 300.0)
-    assert 1000.0 * u - 10.0 * u * u == pytest.approx(300.0)
-    assert u < 1.0
-
-
-def test_fit_packed_branch_needs_two_points():
-    with pytest.raises(ValueError):
-        fit_packed_branch([0.1], [1.0])
-
-
-def test_time_mean_weights_by_step_and_window():
-    t = np.array([0.1, 0.2, 0.4, 0.5])  # steps 0.1, 0.1, 0.2, 0.1
-    y = np.array([1.0, 2.0, 4.0, 8.0])
-    assert time_mean(t, y) == pytest.approx((0.1 * 1 + 0.1 * 2 + 0.2 * 4 + 0.1 * 8) / 0.5)
-    assert time_mean(t, y, 0.2) == pytest.approx((0.2 * 4 + 0.1 * 8) / 0.3)
-    with pytest.raises(ValueError):
-        time_mean(t, y, 0.6)
-
-
-def test_block_standard_error_of_white_noise_matches_sigma_over_sqrt_n():
-    rng = np.random.default_rng(1)
-    t = np.arange(1, 40001) * 1e-4  # 4 s, uniform steps
-    y = 100.0 + rng.normal(0.0, 5.0, t.size)
-    out = block_standard_error(t, y, 0.0, 4.0)
-    assert out["mean"] == pytest.approx(100.0, abs=0.2)
-    expected = 5.0 / math.sqrt(t.size)
-    assert out["stderr"] == pytest.approx(expected, rel=0.6)
-    assert out["n_blocks"] >= 5
-
-
-def test_block_standard_error_sees_slow_oscillation():
-    t = np.arange(1, 20001) * 1e-4  # 2 s
-    y = np.sin(2 * np.pi * 3.3 * t)  # correlated: the error is not sigma / sqrt(samples)
-    out = block_standard_error(t, y, 0.0, 2.0)
-    assert out["stderr"] > 10 * (np.std(y) / math.sqrt(t.size))
-    short = block_standard_error(t, y, 0.0, 0.05)
-    assert short["n_blocks"] == 0 and math.isnan(short["stderr"])
-
-
-def test_block_standard_error_of_a_long_oscillating_mean_is_its_noise_not_the_oscillation():
-    """A slug-like oscillation (3.3 Hz, amplitude 1) plus white noise over 60 s: the error of the mean is that of
-    the noise, sigma / sqrt(samples); the oscillation adds at most A / (pi f T) ~ 0.0016. Blocks shorter than the
-    period would put it at ~0.02 (their means swing with the oscillation); 1-3 s blocks still carry an
-    oscillation residue of ~A / (pi f L) each, so the estimate stays conservative, but within 2.5 x."""
-    rng = np.random.default_rng(3)
-    t = np.arange(1, 60001) * 1e-3
-    y = np.sin(2 * np.pi * 3.3 * t) + rng.normal(0.0, 1.0, t.size)
-    out = block_standard_error(t, y, 0.0, 60.0)
-    expected = 1.0 / math.sqrt(t.size)
-    assert expected < out["stderr"] < 2.5 * expected
-    assert out["block_length"] >= 1.28 and out["n_blocks"] >= 10
-    assert out["by_length"][0.16] > 2.5 * out["stderr"]
 
 
 def test_distributor_pressure_extrapolations():
@@ -110,23 +35,6 @@ def test_distributor_pressure_extrapolations():
     out = distributor_pressure_extrapolations(steep, head, weight)
     assert out["quadratic"] == pytest.approx((P - head) / weight, rel=1e-12)
     assert out["linear"] == pytest.approx((P - 0.75 * c * 0.008**2 - head) / weight, rel=1e-12)
-
-
-def test_power_law_fit():
-    K = np.array([1.0, 2.0, 4.0])
-    p, c = fit_power_law(K, 300.0 * K**-4.5)
-    assert p == pytest.approx(-4.5)
-    assert c == pytest.approx(300.0)
-    with pytest.raises(ValueError):
-        fit_power_law([2.0, 2.0], [1.0, 2.0])
-
-
-def test_step_cost_fit():
-    n = np.array([160.0, 1280.0, 10240.0])
-    a, b = fit_step_cost(n, 2e-4 + 5e-7 * n)
-    assert (a, b) == pytest.approx((2e-4, 5e-7), rel=1e-8)
-    a, b = fit_step_cost(n, 5e-7 * n - 1e-5)  # negative overhead is clipped
-    assert a == 0.0 and b > 0
 
 
 def test_paper_table_counts_and_ideal_loads():
@@ -169,6 +77,23 @@ def test_validation_case_scales_to_exact_counts():
     assert default_window(4) == pytest.approx(6.0)
 
 
+def test_the_cases_are_the_study_s_case_files():
+    """slab.toml is the real bed at K = 1 and U0 = 0; umf_box.toml differs from it in the box and the count only."""
+    from importlib import resources
+
+    from fluidbed.case import load_case
+    from fluidbed.studies.similarity import UMF_BED
+
+    folder = resources.files("fluidbed.studies.similarity")
+    assert load_case(folder / "slab.toml") == similarity_case(1.0, "fluid", 0.0)
+    assert UMF_BED == {"lx": 0.064, "ly": 0.064, "count": 108_928}
+    box = load_case(folder / "umf_box.toml")
+    assert box.model_copy(update={"description": similarity_case().description}) == similarity_case(bed=UMF_BED)
+    assert similarity_case(2.0, "drag", 1.2).similarity.method == "drag" and similarity_case(u0=1.2).gas.u0 == 1.2
+    with pytest.raises(ValueError, match="unknown bed key"):
+        similarity_case(bed={"width": 0.1})
+
+
 def _fake_run(K, label, dp, umf, wall, umf_box=None):
     t = list(np.arange(1, 301) * 0.01)
     box = {} if umf_box is None else {"umf_box": {
@@ -194,12 +119,12 @@ def _fake_run(K, label, dp, umf, wall, umf_box=None):
 
 def test_report_writes_every_file(tmp_path):
     """The report path the CLI uses, on synthetic runs (no simulation): files, tables and verdicts."""
-    from fluidbed.validate import _summarise, write_report
+    from fluidbed.studies.similarity import summarise, write_report
 
     runs = {(1.0, "both"): _fake_run(1.0, "both", 330.0, 0.79, 400.0),
             (2.0, "fluid"): _fake_run(2.0, "fluid", 335.0, 0.84, 18.0),
             (4.0, "fluid"): _fake_run(4.0, "fluid", 300.0, 0.92, 4.0)}
-    results = _summarise(runs, ("fluid",), 0.553, dict(REAL_BED), 0.15)
+    results = summarise(runs, ("fluid",), 0.553, dict(REAL_BED), 0.15)
     results.update(settings=dict(results["settings"], fluidized_u0=1.575, numba_threads=1), date="today",
                    total_wall_s=60.0, uptime_start="up", uptime_end="up", command="fluidbed validate similarity",
                    machine={"cpu": "cpu", "cores": 2, "numba_threads": 1, "python": "3", "numba": "0",
@@ -227,11 +152,11 @@ def test_report_writes_every_file(tmp_path):
 
 def test_the_umf_criterion_uses_the_larger_box_and_reports_the_slab_beside_it(tmp_path):
     """With a U_mf box, the verdict on U_mf comes from it; the fluidized runs' slab is reported, without a verdict."""
-    from fluidbed.validate import UMF_BED, _summarise, write_report
+    from fluidbed.studies.similarity import UMF_BED, summarise, write_report
 
     runs = {(1.0, "both"): _fake_run(1.0, "both", 330.0, 0.79, 400.0, umf_box=0.76),
             (4.0, "fluid"): _fake_run(4.0, "fluid", 331.0, 0.92, 4.0, umf_box=0.83)}
-    results = _summarise(runs, ("fluid",), 0.553, dict(REAL_BED), 0.15, dict(REAL_BED, **UMF_BED))
+    results = summarise(runs, ("fluid",), 0.553, dict(REAL_BED), 0.15, dict(REAL_BED, **UMF_BED))
     (check,) = results["checks"]
     assert check["umf_ratio"] == pytest.approx(0.83 / 0.76) and check["umf_pass"]  # +9.2 %: the box passes
     assert check["umf_run_box_ratio"] == pytest.approx(0.92 / 0.79)  # +16.5 %: the slab alone would fail
@@ -264,10 +189,10 @@ def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thre
     log = []
     kw = {"K": 1.0, "method": "fluid", "u_f": 1.2, "startup": 0.004, "bed_spec": TINY_BED, "log": log.append}
     run_a = tmp_path / "out" / "runs" / "K1_both"
-    short = _fluidized(window=0.03, run_dir=run_a, **kw)
+    short = fluidized_run(window=0.03, run_dir=run_a, **kw)
     assert short["t_end"] >= 0.034 and short["run_legs"] == 1
-    longer = _fluidized(window=0.11, run_dir=run_a, **kw)  # continues run a from its checkpoint
-    straight = _fluidized(window=0.11, run_dir=tmp_path / "b", **kw)
+    longer = fluidized_run(window=0.11, run_dir=run_a, **kw)  # continues run a from its checkpoint
+    straight = fluidized_run(window=0.11, run_dir=tmp_path / "b", **kw)
     assert "resumed at t = 0.034" in (run_a / "log.txt").read_text()
     assert math.isfinite(straight["dp_stderr"]) and straight["n_blocks"] >= 10
     assert longer["run_legs"] == 2 and straight["run_legs"] == 1
@@ -282,28 +207,28 @@ def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thre
     # a sensitivity branch of run a (here without changes) is reported beside run a over the same interval
     from fluidbed.case import CaseError, case_from_dict
     from fluidbed.runner import branch_run, run_folder_case
-    from fluidbed.validate import _bed_info, _branch
+    from fluidbed.studies.similarity import bed_info, branch_stats
 
     branch = tmp_path / "branch"
     branch_run(run_a, case_from_dict(run_folder_case(run_a)), branch, t_end=0.164, progress=False, figures=False)
-    source = _fluidized(window=0.16, run_dir=run_a, **kw)  # run a now covers the branch's interval too
-    runs = {(1.0, "both"): dict(_bed_info(1.0, "fluid", TINY_BED, log.append)[1], fluidized=source)}
-    row = _branch(branch, runs, tmp_path / "out", log.append, settle=0.01)
+    source = fluidized_run(window=0.16, run_dir=run_a, **kw)  # run a now covers the branch's interval too
+    runs = {(1.0, "both"): dict(bed_info(1.0, "fluid", TINY_BED, log.append)[1], fluidized=source)}
+    row = branch_stats(branch, runs, tmp_path / "out", log.append, settle=0.01)
     assert row["source"] == "K1_both" and row["t_branch"] == pytest.approx(0.114, abs=1e-3)
     assert row["stats"]["dp"] == row["source_same_interval"]["dp"]  # the same run, bit for bit
     with pytest.raises(CaseError, match="not a branch"):
-        _branch(tmp_path / "b", runs, tmp_path / "out", log.append)
+        branch_stats(tmp_path / "b", runs, tmp_path / "out", log.append)
 
 
 def test_a_stopped_fluidized_run_raises_and_the_command_exits_128_plus_the_signal(tmp_path, monkeypatch, capsys,
                                                                                    one_thread_and_a_bed_cache):
     import fluidbed.runner as runner
-    import fluidbed.validate as validate
+    import fluidbed.studies.similarity as validate
 
     monkeypatch.setattr(runner, "ensure_run", lambda *a, **k: {"action": "ran", "time": 0.007, "finished": False,
                                                                 "stopped_by": "SIGINT"})
     with pytest.raises(ValidationStopped, match=r"stopped by a signal \(SIGINT\) at t = 0.007 s"):
-        _fluidized(1.0, "fluid", 1.2, 0.006, 0.004, TINY_BED, tmp_path / "run", lambda m: None)
+        fluidized_run(1.0, "fluid", 1.2, 0.006, 0.004, TINY_BED, tmp_path / "run", lambda m: None)
 
     def stopped(*a, **k):
         raise ValidationStopped(tmp_path / "run", 0.007, "SIGTERM")

@@ -13,7 +13,7 @@ from fluidbed.cli import main
 from fluidbed.correlations import bubble_diameter_darton, umf_wen_yu
 from fluidbed.io.run_folder import RunFolder, RunFolderBusy
 from fluidbed.analysis.synthetic import disc_field, grid_centres, write_frames_h5
-from fluidbed.validate_paper import (
+from fluidbed.studies.paper import (
     CASE_NAME,
     SENSITIVITY_SETTLE,
     table2,

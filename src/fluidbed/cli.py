@@ -220,7 +220,7 @@ def _print_result(result: dict, as_json: bool) -> None:
 def cmd_analyze(args) -> int:
     from .analysis.data import load_run
     from .analysis.report import analyze_run, check_options, format_summary_table
-    from .validate_paper import paper_reference
+    from .studies.paper import paper_reference
 
     run = Path(args.run)
     check_options(load_run(run, gas=False, particles=False), args.threshold, args.height, args.min_diameter,
@@ -257,7 +257,7 @@ def cmd_validate_similarity(args) -> int:
     import shlex
     import signal
 
-    from .validate import ValidationStopped, validate_similarity
+    from .studies.similarity import ValidationStopped, validate_similarity
 
     command = ("fluidbed validate similarity " + shlex.join(sys.argv[3:])
                if sys.argv[1:3] == ["validate", "similarity"] else None)
@@ -279,7 +279,7 @@ def cmd_validate_paper(args) -> int:
     import shlex
     import signal
 
-    from .validate_paper import CASE_NAME, T_START, validate_paper
+    from .studies.paper import CASE_NAME, T_START, validate_paper
 
     case = _case(CASE_NAME, args.K, args.set, args.device)
     K = case.similarity.K

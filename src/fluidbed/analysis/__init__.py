@@ -7,6 +7,8 @@ One module per concern (docs/physics.md §4):
 - :mod:`.tracking`    ``track_bubbles(frames)`` / ``BubbleTracker`` frame to frame
 - :mod:`.statistics`  ``bubble_crossings``, ``bubble_statistics`` at a height (Table 3)
 - :mod:`.signals`     probes of a gas field at a height, Welch spectra and dominant frequencies
+- :mod:`.averages`    time means of step-sampled signals, block-average standard errors
+- :mod:`.fits`        the packed-bed fit dP = aU + bU^2 and its U_mf, power laws
 - :mod:`.flow`        ΔP and bed height signals, tracers, particle fields
 - :mod:`.figures`     PNGs and the movie (imported on demand: matplotlib)
 - :mod:`.report`      ``analyze_run(run_dir, ...) -> dict``, ``format_summary_table(summary)``

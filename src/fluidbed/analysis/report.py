@@ -242,7 +242,7 @@ def analyze_run(
     Particle fields use at most ``max_particle_frames`` evenly strided frames. ``reference``: a study's
     published numbers to show beside the bubble statistics, a function of (case name, height [m], size
     filter [m]) that returns {"columns": {key: heading}, "values": {quantity: {key: value}}} or None
-    (the paper study's :func:`fluidbed.validate_paper.paper_reference`); the analysis itself knows no study.
+    (the paper study's :func:`fluidbed.studies.paper.paper_reference`); the analysis itself knows no study.
     Options that do not fit the run raise CaseError (:func:`check_options`) before anything is written.
     """
     run = load_run(run_dir, gas=False, particles=False)
