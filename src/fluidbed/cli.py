@@ -1,5 +1,8 @@
 """The ``fluidbed`` command line: parse, call, print.
 
+One module for every subcommand's options and handler (a little over 500 lines): the options are
+checked, the errors printed and the exit codes set in one place, the same way for every command.
+
 Exit codes:
 
 * 0 -- success (``run``: the run reached t_end);
