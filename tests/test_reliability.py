@@ -29,14 +29,8 @@ from fluidbed.io.checkpoint import CheckpointError, read_checkpoint, write_check
 from fluidbed.io.frames import read_frames, swmr_writing
 from fluidbed.io.run_folder import RunFolder
 from fluidbed.runner import branch_run, resume_run, run_case
-from fluidbed.simulation import (
-    CheckpointReporter,
-    FrameReporter,
-    ProgressReporter,
-    Simulation,
-    SimulationUnstable,
-    StepProgress,
-)
+from fluidbed.reporters import CheckpointReporter, FrameReporter, ProgressReporter, StepProgress
+from fluidbed.simulation import Simulation, SimulationUnstable
 from fluidbed.similarity import scale
 
 T_END = 0.05
@@ -513,7 +507,7 @@ def test_a_reader_polls_the_frames_while_the_run_writes_them(straight, tmp_path,
 
 def _failing_frame_writes(monkeypatch, fails):
     """FrameFile.write raises FrameWriteError (a full disk) when ``fails(group, row)`` says so; no waits."""
-    from fluidbed import simulation
+    from fluidbed import reporters
     from fluidbed.io.frames import FrameFile, FrameWriteError
 
     write = FrameFile.write
@@ -523,7 +517,7 @@ def _failing_frame_writes(monkeypatch, fails):
             raise FrameWriteError(f"{self.path}: cannot write a {group} frame (the disk is full)")
         return write(self, group, row, **values)
 
-    monkeypatch.setattr(simulation, "FRAME_RETRY_DELAYS", (0.0, 0.0, 0.0))
+    monkeypatch.setattr(reporters, "FRAME_RETRY_DELAYS", (0.0, 0.0, 0.0))
     monkeypatch.setattr(FrameFile, "write", failing)
 
 

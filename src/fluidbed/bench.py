@@ -31,7 +31,8 @@ from .device import make_device
 from .io.checkpoint import read_checkpoint, write_checkpoint
 from .machine import load_average, machine_info
 from .similarity import scale
-from .simulation import FrameReporter, ProgressReporter, Simulation
+from .reporters import FrameReporter, ProgressReporter
+from .simulation import Simulation
 
 __all__ = ["bench_dem", "bench_bed", "slice_case"]
 

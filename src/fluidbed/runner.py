@@ -32,15 +32,8 @@ from .io.run_folder import Leg, RunFolder
 from .interrupt import Interrupted, signal_of
 from .io.frames import FrameWriteError
 from .similarity import report
-from .simulation import (
-    CheckpointReporter,
-    FrameReporter,
-    ProgressReporter,
-    Simulation,
-    SimulationUnstable,
-    StepProgress,
-    resume_simulation,
-)
+from .reporters import CheckpointReporter, FrameReporter, ProgressReporter, StepProgress, resume_simulation
+from .simulation import Simulation, SimulationUnstable
 
 __all__ = ["default_outdir", "run_case", "resume_run", "branch_run", "ensure_run", "run_folder_case", "BRANCH_FIXED"]
 

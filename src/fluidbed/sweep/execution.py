@@ -157,8 +157,8 @@ def _case_task(job: dict) -> dict:
 class _Progress:
     """Cases done, running, failed and waiting, one line per change (``[sweep] ...`` on ``stream``).
 
-    Why not the rich bar of ``fluidbed run`` (:class:`fluidbed.simulation.ProgressReporter`,
-    :class:`fluidbed.simulation.StepProgress`): that bar shows one loop's steps out of a total, updated
+    Why not the rich bar of ``fluidbed run`` (:class:`fluidbed.reporters.ProgressReporter`,
+    :class:`fluidbed.reporters.StepProgress`): that bar shows one loop's steps out of a total, updated
     by the thread that runs the loop. A sweep's progress comes from Dask: the workers' "start" events
     arrive on the client's event thread (:data:`TOPIC`; hence the lock), each naming the worker, its
     pid and what that worker now executes, so that a case whose worker died (gone from that worker's

@@ -35,7 +35,8 @@ from ...io.frames import read_frames
 from ...io.run_folder import RunFolder
 from ...machine import load_average, uptime
 from ...similarity import scale
-from ...simulation import Simulation, StepProgress
+from ...reporters import StepProgress
+from ...simulation import Simulation
 from .cases import BRANCH_SETTLE, PACKED_AVERAGE, PACKED_FRACTIONS, PACKED_RUN, fluidized_case, similarity_case
 
 __all__ = [
