@@ -7,9 +7,9 @@ Case files are TOML. Every table refuses unknown keys (the message names the
 nearest valid key) and every number is range-checked, so a mistyped case fails
 before anything runs with one line naming the key, the value and the allowed range.
 
-The whole schema is one module (a little over 500 lines) because its tables check each other: the bed
-must fit the domain, a jet must lie in the width, a gas cell must hold a few particles, the contact law
-must have its constants; each check stands beside the keys it concerns.
+The whole schema is one module (a little over 500 lines) because its tables check each other: the
+(scaled) particles and the bed must fit the domain, a jet must lie in the width and cover a gas cell,
+u0 and u0_over_umf exclude each other; each check stands beside the keys it concerns.
 """
 
 from __future__ import annotations
