@@ -90,3 +90,15 @@ def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, 
     # another case in the study's folder is refused, naming the key
     with pytest.raises(ValueError, match="contact.stiffness"):
         vw.study(changed, run, out, analyze_only=True)
+
+
+def test_set_changes_the_studied_case_and_a_bad_key_is_one_line(vw, tmp_path, monkeypatch, capsys):
+    studied = []
+    monkeypatch.setattr(vw, "study", lambda case, *args, **kwargs: studied.append(case) or {})
+    assert vw.main(["--runs", str(tmp_path), "--set", "contact.rolling_friction=0.025", "--analyze-only"]) == 0
+    assert studied[0].contact.rolling_friction == 0.025
+    assert vw._case_info(studied[0])["changed"] == [["contact.rolling_friction", 0.025]]
+    assert vw._case_info(load_case(vw.CASE_FILE))["changed"] == []
+    assert vw.main(["--runs", str(tmp_path), "--set", "contact.rolling=0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "contact.rolling" in err[0] and "rolling_friction" in err[0]

@@ -29,6 +29,7 @@ from .dem.contact import CONTACT_LAWS
 __all__ = [
     "Case",
     "CaseError",
+    "apply_setting",
     "case_differences",
     "load_case",
     "read_toml",
@@ -326,6 +327,24 @@ def set_key(data: dict, dotted: str, value: Any) -> None:
     other = ALTERNATIVE_KEYS.get(dotted)
     if other is not None:
         table.pop(other.rpartition(".")[2], None)
+
+
+def apply_setting(data: dict, setting: str) -> None:
+    """Apply one ``TABLE.KEY=VALUE`` (the command line's ``--set``) to the case dictionary ``data``: VALUE is
+    read as TOML (a bare word as a string), and a key with an alternative replaces it (:func:`set_key`).
+    Raises CaseError naming the setting when it is not of that form."""
+    key, sep, text = setting.partition("=")
+    path = [part.strip() for part in key.split(".")]
+    if not sep or len(path) < 2 or not all(path):
+        raise CaseError(f"--set {setting}: expected TABLE.KEY=VALUE, e.g. --set contact.stiffness=1600")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()  # a bare word, e.g. --set gas.drag=beetstra
+    try:
+        set_key(data, ".".join(path), value)  # gas.u0_over_umf replaces gas.u0, and so on
+    except CaseError as exc:
+        raise CaseError(f"--set {setting}: {exc}") from None
 
 
 def _key(loc: tuple[Any, ...]) -> str:

@@ -39,27 +39,6 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL_BASE = 128
 
 
-def _override(data: dict, setting: str) -> None:
-    """Apply one ``--set TABLE.KEY=VALUE`` to the case dictionary ``data`` (VALUE read as TOML; a key with
-    an alternative, :data:`fluidbed.case.ALTERNATIVE_KEYS`, replaces it)."""
-    import tomllib
-
-    from .case import CaseError, set_key
-
-    key, sep, text = setting.partition("=")
-    path = [part.strip() for part in key.split(".")]
-    if not sep or len(path) < 2 or not all(path):
-        raise CaseError(f"--set {setting}: expected TABLE.KEY=VALUE, e.g. --set contact.stiffness=1600")
-    try:
-        value = tomllib.loads(f"v = {text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = text.strip()  # a bare word, e.g. --set gas.drag=beetstra
-    try:
-        set_key(data, ".".join(path), value)  # gas.u0_over_umf replaces gas.u0, and so on
-    except CaseError as exc:
-        raise CaseError(f"--set {setting}: {exc}") from None
-
-
 def _case(spec, K=None, settings=(), device=None):
     """The case ``spec`` (file or embedded name) with ``--K``, ``--set`` and ``--device`` overrides, re-validated."""
     from .case import CaseError, editable, resolve_case
@@ -77,10 +56,10 @@ def _case(spec, K=None, settings=(), device=None):
 
 def _case_from_data(data: dict, settings=(), device=None):
     """The case dictionary ``data`` with ``--set`` and ``--device`` overrides, validated."""
-    from .case import case_from_dict
+    from .case import apply_setting, case_from_dict
 
     for setting in settings:
-        _override(data, setting)
+        apply_setting(data, setting)
     if device is not None:
         data["device"] = device
     return case_from_dict(data)

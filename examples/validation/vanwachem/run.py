@@ -13,7 +13,7 @@ from ``--t-start`` on, against the experiment:
   (``fluidbed run vanwachem.toml -o RUN --set KEY=VALUE``), with the same numbers, in one table.
 
     NUMBA_NUM_THREADS=1 python examples/validation/vanwachem/run.py --runs RUN [--t-end S] [--t-start S]
-        [-o DIR] [--analyze-only] [--sensitivity RUN ...] [-q]
+        [-o DIR] [--analyze-only] [--sensitivity RUN ...] [--set TABLE.KEY=VALUE ...] [-q]
 
 The report (``README.md``, ``results.json`` in SI units, PNG figures) goes to docs/validation/vanwachem/
 by default; a hand-written ``discussion.md`` there is appended to the README. Uses fluidbed's public API only.
@@ -35,7 +35,7 @@ from matplotlib.figure import Figure
 
 from fluidbed.analysis import load_run, probe_series, run_bed_signals, signal_spectrum
 from fluidbed.analysis.figures import plot_pressure_spectrum, plot_void_fraction_series
-from fluidbed.case import load_case
+from fluidbed.case import CaseError, apply_setting, case_differences, case_from_dict, editable, load_case
 from fluidbed.correlations import G
 from fluidbed.machine import load_average, machine_info
 from fluidbed.io.run_folder import RunFolder
@@ -270,7 +270,8 @@ def readme(r: dict) -> str:
         "",
         "## The case as run",
         "",
-        f"[`examples/validation/vanwachem/vanwachem.toml`](../../../examples/validation/vanwachem/vanwachem.toml): "
+        "[`examples/validation/vanwachem/vanwachem.toml`](../../../examples/validation/vanwachem/vanwachem.toml)"
+        + "".join(f", **{key} = {value}**" for key, value in c.get("changed", [])) + ": "
         f"{c['particles']:,} spheres, d = {1e3 * c['diameter']:.4g} mm, ρp = {c['particle_density']:g} kg/m³, in a "
         f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; linear spring k = {c['stiffness']:g} N/m, e = "
         f"{c['restitution']:g}, μ = {c['friction']:g} (walls the same); gas ρf = {c['gas_density']:g} kg/m³, "
@@ -316,7 +317,8 @@ def _case_info(case) -> dict:
             "restitution": case.contact.restitution, "friction": case.contact.friction, "gas_density": g.density,
             "gas_viscosity": g.viscosity, "u0": g.u0, "drag": g.drag, "nx": g.nx, "nz": g.nz,
             "cell_over_d": case.domain.lx / g.nx / p.diameter, "side_walls": g.side_walls, "dt": scale(case).dt,
-            "frame_interval": case.time.frame_interval}
+            "frame_interval": case.time.frame_interval,
+            "changed": [[key, value] for key, value, _ in case_differences(case, load_case(CASE_FILE))]}
 
 
 # ------------------------------------------------------------------------------------- the study
@@ -366,12 +368,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensitivity", action="append", default=[], metavar="RUN",
                     help="a branch of the run (fluidbed run --from RUN -o BRANCH --set ...) or a fresh run of a changed "
                          "case, reported beside it; repeatable")
+    ap.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                    help="run the study with one case value changed (as fluidbed run --set), e.g. --set "
+                         "contact.rolling_friction=0.025; repeatable")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     args = ap.parse_args(argv)
     threads = os.environ.get("NUMBA_NUM_THREADS")
     command = (f"NUMBA_NUM_THREADS={threads} " if threads else "") + "python examples/validation/vanwachem/run.py " \
         + shlex.join(sys.argv[1:] if argv is None else argv)
-    results = study(load_case(CASE_FILE), args.runs, args.output, args.t_end, args.t_start, args.analyze_only,
+    case = load_case(CASE_FILE)
+    if args.set:
+        data = editable(json.loads(case.model_dump_json()))
+        try:
+            for setting in args.set:
+                apply_setting(data, setting)
+            case = case_from_dict(data)
+        except CaseError as exc:
+            print(f"run.py: error: {exc}", file=sys.stderr)
+            return 2
+    results = study(case, args.runs, args.output, args.t_end, args.t_start, args.analyze_only,
                     args.sensitivity, command, not args.quiet)
     return 130 if results is None else 0
 
