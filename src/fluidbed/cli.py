@@ -232,7 +232,9 @@ def _print_result(result: dict, as_json: bool) -> None:
 
 def cmd_analyze(args) -> int:
     from .analysis.data import load_run
-    from .analysis.report import analyze_run, check_options, format_summary_table
+    from .analysis.options import check_options
+    from .analysis.report import analyze_run
+    from .analysis.summary import format_summary_table
     from .studies.paper import paper_reference
 
     run = Path(args.run)

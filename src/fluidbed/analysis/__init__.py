@@ -19,7 +19,8 @@ Analysis reads files; it never touches the live simulation.
 from .bubbles import BubbleFrame, bed_surface_height, detect_bubbles, detect_bubbles_series
 from .data import RunData, load_run
 from .flow import bed_signals, particle_fields, run_bed_signals, select_top_layer, tracer_positions
-from .report import analyze_run, format_summary_table
+from .report import analyze_run
+from .summary import format_summary_table
 from .signals import Spectrum, dominant_frequency, pressure_spectrum, probe_series, signal_spectrum
 from .statistics import BubbleStatistics, bubble_crossings, bubble_statistics, consistency_ratio
 from .tracking import BubbleTracker, TrackSet, track_bubbles

@@ -9,13 +9,11 @@ runs need not fit in memory), writes into ``RUN/analysis/`` (or ``out_dir``)::
     summary.json    the returned summary dict
     *.png, movie.mp4 (or movie.gif)
 
-and returns the summary. :func:`format_summary_table` turns it into text for
-the terminal (next to a study's reference numbers when the caller gives them: ``reference``).
+and returns the summary (:func:`fluidbed.analysis.summary.format_summary_table` turns it into text for
+the terminal, next to a study's reference numbers when the caller gives them: ``reference``).
 
-The defaults follow the run: the measuring height is 0.8 of the static bed height
-(the paper's 0.8 m in its 1 m bed), the size filter the larger of three gas cells
-and 0.13 of the bed width (the paper's 0.13 m in its 1 m wide bed), and the
-start-up (until ΔP settles near the bed weight, :func:`fluidbed.analysis.flow.startup_end`)
+The defaults follow the run (:mod:`fluidbed.analysis.options`: the measuring height, the size filter,
+U_mf), and the start-up (until ΔP settles near the bed weight, :func:`fluidbed.analysis.flow.startup_end`)
 is left out unless ``t_start`` is given.
 """
 
@@ -28,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from ..correlations import umf_wen_yu
 from .bubbles import BUBBLE_COLUMNS, bed_surface_height, bubble_table, detect_bubbles
 from .data import case_value, iter_gas_frames, load_run, read_particle_frames
 from .flow import (
@@ -41,38 +38,11 @@ from .flow import (
     tracer_frames,
     TracerResult,
 )
+from .options import OPTION_FLAGS, check_options, default_height, default_min_diameter, resolve_u_mf
 from .statistics import CROSSING_COLUMNS, bubble_crossings, bubble_statistics
 from .tracking import TRACK_COLUMNS, BubbleTracker
 
-__all__ = ["analyze_run", "format_summary_table", "check_options", "velocity_window_problem", "default_height",
-           "default_min_diameter",
-           "resolve_u_mf", "MEASURING_HEIGHT_FRACTION", "MIN_BUBBLE_CELLS",
-           "MIN_DIAMETER_WIDTH_FRACTION"]
-
-MEASURING_HEIGHT_FRACTION = 0.8
-"""Default measuring height as a fraction of the static bed height: the paper's 0.8 m in its 1 m bed."""
-
-MIN_BUBBLE_CELLS = 3.0
-"""Default size filter, at least: a bubble this many gas cells across (cells of sqrt(dx dz)); a smaller
-one is an outline of a few cells, at the grid's resolution."""
-
-MIN_DIAMETER_WIDTH_FRACTION = 0.13
-"""Default size filter, at least: this fraction of the bed width (the paper's 0.13 m in its 1 m wide bed)."""
-
-def resolve_u_mf(case: dict | None, u_mf: float | None = None) -> tuple[float | None, str]:
-    """U_mf [m/s] and where it came from: the argument, ``gas.u_mf`` in the case, or Wen–Yu
-    from ``particles.diameter/density`` and ``gas.density/viscosity`` (U_mf is invariant
-    under the similarity law, so real or virtual values give the same)."""
-    if u_mf is not None:
-        return float(u_mf), "argument"
-    v = case_value(case, "gas.u_mf")
-    if v is not None:
-        return float(v), "case gas.u_mf"
-    keys = ("particles.diameter", "particles.density", "gas.density", "gas.viscosity")
-    vals = [case_value(case, k) for k in keys]
-    if all(isinstance(v, (int, float)) and v > 0 for v in vals):
-        return float(umf_wen_yu(*map(float, vals))), "Wen-Yu from case"
-    return None, "unknown"
+__all__ = ["analyze_run"]
 
 
 def _jsonable(obj: Any) -> Any:
@@ -105,97 +75,6 @@ def write_csv(path: Path, table: np.ndarray, columns) -> None:
                 else:
                     cells.append(str(v))
             fh.write(",".join(cells) + "\n")
-
-
-def default_height(run) -> tuple[float | None, str]:
-    """The default measuring height [m] of a :class:`~fluidbed.analysis.data.RunData` and how it was found:
-    :data:`MEASURING_HEIGHT_FRACTION` of the static bed height (the case's ``particles.bed_height``, or
-    the height its count fills at solids fraction 0.6, as ``fluidbed scale`` gives it), or, when the case
-    cannot be read, of the first bed height the run recorded (in ``/bed``, or the bed surface of the
-    first gas frame); None when none is known."""
-    from ..case import CaseError, case_from_dict
-    from ..similarity import scale, static_bed
-
-    f = MEASURING_HEIGHT_FRACTION
-    try:
-        h0 = static_bed(scale(case_from_dict(run.case)))[0]
-        return f * h0, f"{f:g} of the static bed height {h0:.3g} m"
-    except (CaseError, ValueError, TypeError):
-        pass
-    if run.bed_height is not None and run.bed_height.size:
-        h0 = float(run.bed_height[0])
-        return f * h0, f"{f:g} of the first recorded bed height {h0:.3g} m"
-    if run.gas_time is not None and run.gas_time.size and run.z_c is not None:
-        _, _, first = next(iter_gas_frames(run.run_dir, chunk=1))
-        h0 = float(bed_surface_height(first["eps"], run.z_c).mean())
-        return f * h0, f"{f:g} of the bed surface {h0:.3g} m in the first gas frame"
-    return None, "no bed height known"
-
-
-def default_min_diameter(run) -> tuple[float | None, str]:
-    """The default size filter [m] of a :class:`~fluidbed.analysis.data.RunData` and how it was found: the
-    larger of :data:`MIN_BUBBLE_CELLS` gas cells and :data:`MIN_DIAMETER_WIDTH_FRACTION` of the bed width."""
-    if run.dx is None or run.dz is None or run.lx is None:
-        return None, "no gas grid"
-    cells = MIN_BUBBLE_CELLS * math.sqrt(run.dx * run.dz)
-    width = MIN_DIAMETER_WIDTH_FRACTION * run.lx
-    if cells >= width:
-        return cells, f"{MIN_BUBBLE_CELLS:g} gas cells of {math.sqrt(run.dx * run.dz):.3g} m"
-    return width, f"{MIN_DIAMETER_WIDTH_FRACTION:g} of the bed width {run.lx:.3g} m"
-
-
-_FLAGS = {"threshold": "--threshold", "height": "--height", "min_diameter": "--min-diameter", "t_start": "--t-start",
-          "velocity_window": "--velocity-window"}
-
-
-def velocity_window_problem(velocity_window, name: str = "velocity_window") -> str | None:
-    """The line that refuses a rise-velocity window (``name`` = its value) that is not a whole number of gas
-    frames >= 1, or None."""
-    if isinstance(velocity_window, bool) or not isinstance(velocity_window, int) or velocity_window < 1:
-        return f"{name} = {velocity_window}: out of range (allowed: a whole number of gas frames >= 1)"
-    return None
-
-
-def check_options(run, threshold: float, height: float | None, min_diameter: float | None,
-                  t_start: float | None, flags: bool = False, velocity_window: int = 2) -> None:
-    """Raise CaseError, one line per bad option naming it, its value and the allowed range, for analysis
-    options that do not fit the run (a :class:`~fluidbed.analysis.data.RunData`): a threshold outside
-    (0, 1), a measuring height outside (0, domain height), a size filter outside [0, bed width], a start
-    time outside [0, the last frame), a velocity window that is not a whole number of frames >= 1.
-    ``flags`` names them as the command line does (``--min-diameter``)."""
-    from ..case import CaseError
-
-    def name(key):
-        return _FLAGS[key] if flags else key
-
-    def number(v):
-        return isinstance(v, (int, float)) and math.isfinite(v)
-
-    last = max((float(t[-1]) for t in (run.gas_time, run.bed_time) if t is not None and t.size), default=None)
-    problems = []
-    if not (number(threshold) and 0.0 < threshold < 1.0):
-        problems.append(f"{name('threshold')} = {threshold}: out of range (allowed: a void fraction > 0 and < 1)")
-    if height is not None:
-        top = run.lz
-        if not (number(height) and height > 0.0 and (top is None or height < top)):
-            below = "" if top is None else f" and < {top:g}, the domain's height"
-            problems.append(f"{name('height')} = {height}: out of range (allowed: a height > 0{below}, in m)")
-    if min_diameter is not None:
-        width = run.lx
-        if not (number(min_diameter) and min_diameter >= 0.0 and (width is None or min_diameter <= width)):
-            most = "" if width is None else f" and <= {width:g}, the bed width"
-            problems.append(f"{name('min_diameter')} = {min_diameter}: out of range (allowed: a diameter >= 0{most}, "
-                            "in m)")
-    if t_start is not None:
-        if not (number(t_start) and t_start >= 0.0):
-            problems.append(f"{name('t_start')} = {t_start}: out of range (allowed: a time >= 0, in s)")
-        elif last is not None and t_start >= last:
-            problems.append(f"{name('t_start')} = {t_start:g} s: the run's frames end at t = {last:.6g} s "
-                            f"(allowed: a time >= 0 and < {last:.6g} s)")
-    if problem := velocity_window_problem(velocity_window, name("velocity_window")):
-        problems.append(problem)
-    if problems:
-        raise CaseError("\n".join(problems))
 
 
 def _pick_series(n_frames: int, dt_frame: float, n_panels: int = 6, spacing_s: float = 0.1):
@@ -262,7 +141,7 @@ def analyze_run(
 
         missing = "height" if height is None else "min_diameter"
         raise CaseError(f"{missing}: the run does not say its bed height or gas grid ({chosen[missing]}); "
-                        f"give {missing} (the command line's {_FLAGS[missing]})")
+                        f"give {missing} (the command line's {OPTION_FLAGS[missing]})")
     out = Path(out_dir) if out_dir is not None else run.run_dir / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     u0 = float(u0) if u0 is not None else run.u0
@@ -506,94 +385,3 @@ def _mean_solids(pf, run, signals) -> float | None:
     if not sel.any():
         return None
     return float(pf.solids_fraction[:, sel].mean())
-
-
-def _fmt(v, se=None, digits=3, fixed: int | None = None) -> str:
-    """``v`` (± ``se``) with ``digits`` significant digits, or ``fixed`` decimals for both."""
-    if v is None:
-        return "-"
-    s = f"{v:.{fixed}f}" if fixed is not None else f"{v:.{digits}g}"
-    if se is not None:
-        s += f" ± {se:.{fixed}f}" if fixed is not None else f" ± {se:.2g}"
-    return s
-
-
-def format_summary_table(summary: dict) -> str:
-    """Plain-text table of the summary, with the study's reference numbers alongside where the summary has
-    them (:func:`analyze_run`'s ``reference``)."""
-    lines = [f"fluidbed analysis of {summary.get('run', '?')}"]
-    b = summary.get("bubbles")
-    inp = summary.get("inputs", {})
-    reference = summary.get("reference") or {"columns": {}, "values": {}}
-    for key, how in (inp.get("defaults") or {}).items():
-        lines.append(f"{key.replace('_', ' ')} {inp[key]:.3g} m by default: {how}")
-    if b:
-        lines.append(
-            f"bubbles: eps >= {b['threshold']:g}, crossing z = {b['height']:.3g} m, "
-            f"D_b >= {b['min_diameter']:.3g} m; T = {b['duration']:.2f} s, W = {b['bed_width']:.3g} m; "
-            f"{b['count']} of {b['n_crossings_all']} crossings pass the size filter"
-        )
-        refs = reference["columns"]
-        hdr = f"  {'quantity':<30}{'value ± se':>18}{'n':>6}" + "".join(f"{heading:>12}" for heading in refs.values())
-        lines += [hdr, "  " + "-" * (len(hdr) - 2)]
-        rows = [
-            ("mean bubble diameter [m]", "mean_diameter", b["mean_diameter"], b["mean_diameter_se"], 3),
-            ("mean rise velocity [m/s]", "mean_rise_velocity", b["mean_rise_velocity"],
-             b["mean_rise_velocity_se"], 2),
-            ("bubble frequency [1/(s m)]", "frequency", b["frequency"], b["frequency_se"], 2),
-            ("f·πD²/4 / (U0 − Umf) [-]", "consistency_ratio", b.get("consistency_ratio"),
-             b.get("consistency_ratio_se"), 2),
-        ]
-        for label, key, v, se, dec in rows:
-            ref = reference["values"].get(key, {})
-            cells = "".join(f"{_fmt(ref.get(k)):>12}" for k in refs)
-            lines.append(f"  {label:<30}{_fmt(v, se, fixed=dec):>18}{b['count']:>6}{cells}")
-        if b.get("consistency_ratio") is None:
-            u0, u_mf = inp.get("u0"), inp.get("u_mf")
-            if b["count"] == 0:
-                why = "no bubble passed the size filter"
-            elif u0 is None or u_mf is None:
-                why = f"it needs U0 and U_mf: u0 = {u0}, u_mf = {u_mf}"
-            else:
-                why = f"U0 = {u0:.3g} m/s is not above U_mf = {u_mf:.3g} m/s: no excess gas"
-            lines.append(f"  (no consistency ratio: {why})")
-        for thr, o in (summary.get("bubbles_other_thresholds") or {}).items():
-            if o:
-                lines.append(
-                    f"  eps >= {thr}: D_b {_fmt(o['mean_diameter'], o['mean_diameter_se'], fixed=3)} m, "
-                    f"u_b {_fmt(o['mean_rise_velocity'], o['mean_rise_velocity_se'], fixed=2)} m/s, "
-                    f"f {_fmt(o['frequency'], o['frequency_se'], fixed=2)} /(s m), n = {o['count']}"
-                )
-    else:
-        lines.append("bubbles: no statistics (see notes)")
-    bed = summary.get("bed")
-    if bed:
-        start = f"t >= {_fmt(bed['t_start'])} s"
-        over = {"given": start, "detected": f"{start}, after the start-up", "not settled": "the whole record, all "
-                "start-up", "not checked": "the whole record"}[bed["startup"]]
-        weight = "" if bed.get("bed_weight") is None else f", bed weight per area {_fmt(bed['bed_weight'], None, 5)} Pa"
-        lines.append(
-            f"bed ({bed['source']}, {over}): ΔP = {_fmt(bed['mean_pressure_drop'], None, 5)} Pa "
-            f"(std {_fmt(bed['std_pressure_drop'])}{weight}), H = {_fmt(bed['mean_bed_height'])} m "
-            f"(std {_fmt(bed['std_bed_height'])})"
-        )
-        if bed.get("dominant_frequency") is not None:
-            lines.append(f"  dominant ΔP frequency {_fmt(bed['dominant_frequency'])} Hz, interpolated from the peak "
-                         f"bin at {_fmt(bed['peak_bin_frequency'])} Hz "
-                         f"(bins {_fmt(bed['frequency_resolution'], None, 2)} Hz wide)")
-        elif bed.get("spectrum_note"):
-            lines.append(f"  no ΔP spectrum: {bed['spectrum_note']}")
-    tr = summary.get("tracers")
-    if tr:
-        z0, z1 = tr.get("tracer_mean_z_t0"), tr.get("tracer_mean_z_t1")
-        lines.append(
-            f"tracers: {tr['n_tracers']} of {tr['n_particles']} particles marked at "
-            f"T0 = {tr['t0']:.2f} s; mean z {_fmt(z0)} m -> {_fmt(z1)} m at T0 + {tr['dt']:.2f} s"
-        )
-    for warning in summary.get("warnings", []):
-        lines.append(f"warning: {warning}")
-    for note in summary.get("notes", []):
-        lines.append(f"note: {note}")
-    if summary.get("out_dir"):
-        lines.append(f"written to {summary['out_dir']}")
-    return "\n".join(lines)

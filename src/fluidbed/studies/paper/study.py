@@ -25,7 +25,8 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from ...analysis.report import analyze_run, velocity_window_problem
+from ...analysis.options import velocity_window_problem
+from ...analysis.report import analyze_run
 from ...case import Case, CaseError
 from ...correlations import G, bubble_diameter_darton, umf_wen_yu
 from ...io.run_folder import RunFolder
