@@ -23,6 +23,9 @@ Host views: ``pos``, ``vel``, ``omega``, ``force``, ``torque``, ``external_force
 device arrays (copied on first read after a step); assigning a whole array uploads it. Checkpoints
 (:meth:`state_dict`) are written in the CPU engine's format (a half list in CSR), so a run can be
 continued on either device.
+
+One module (a little over 500 lines): the kernels are private to the engine that launches them, and
+the physics in them is the shared per-contact code of :mod:`fluidbed.dem`, not repeated here.
 """
 
 from __future__ import annotations
