@@ -103,12 +103,9 @@ def _k_pair_forces(pos, vel, omega, radius, inv_mass, neighbor, n_neighbors, cap
     i = cuda.grid(1)
     if i >= pos.shape[0]:
         return
-    xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri = _sphere_state(i, pos, vel, omega, radius)
+    xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, azi = _sphere_state(
+        i, pos, vel, omega, radius, inv_mass, last_force)
     params = (p0, p1, p2, damping_ratio, friction, rolling_friction)
-    inv_i = inv_mass[i]
-    axi = last_force[i, 0] * inv_i
-    ayi = last_force[i, 1] * inv_i
-    azi = last_force[i, 2] * inv_i
     fxi = 0.0
     fyi = 0.0
     fzi = 0.0

@@ -33,10 +33,13 @@ def body_forces(mass, gravity, external_force, external_torque, force, torque):
 
 
 @njit(cache=True, inline="always")
-def sphere_state(i, pos, vel, omega, radius):
-    """(x, y, z, vx, vy, vz, wx, wy, wz, r) of sphere i: what :func:`pair_contact` takes for i."""
+def sphere_state(i, pos, vel, omega, radius, inv_mass, last_force):
+    """(x, y, z, vx, vy, vz, wx, wy, wz, r, 1/m, ax, ay, az) of sphere i, a its acceleration of the last step:
+    what :func:`pair_contact` takes for i."""
+    inv_i = inv_mass[i]
     return (pos[i, 0], pos[i, 1], pos[i, 2], vel[i, 0], vel[i, 1], vel[i, 2],
-            omega[i, 0], omega[i, 1], omega[i, 2], radius[i])
+            omega[i, 0], omega[i, 1], omega[i, 2], radius[i], inv_i,
+            last_force[i, 0] * inv_i, last_force[i, 1] * inv_i, last_force[i, 2] * inv_i)
 
 
 @njit(cache=True, inline="always")
@@ -127,12 +130,9 @@ def _row_forces(i, pos, vel, omega, radius, inv_mass, row_start, neighbor, last_
                 law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Contacts of particle i with its row of the half list: i's sums are kept in registers and
     written once; each partner j receives the opposite force and its own torque."""
-    xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri = sphere_state(i, pos, vel, omega, radius)
+    xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, azi = sphere_state(
+        i, pos, vel, omega, radius, inv_mass, last_force)
     params = (p0, p1, p2, damping_ratio, friction, rolling_friction)
-    inv_i = inv_mass[i]
-    axi = last_force[i, 0] * inv_i
-    ayi = last_force[i, 1] * inv_i
-    azi = last_force[i, 2] * inv_i
     fxi = 0.0
     fyi = 0.0
     fzi = 0.0
