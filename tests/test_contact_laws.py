@@ -187,7 +187,7 @@ def test_rolling_sphere_stops_after_the_constant_torque_distance(model):
     s = 7 v0^2 / (10 mu_r g) (2 %), and then stays at rest."""
     mu_r, v0 = 0.05, 0.1
     common = dict(restitution=0.5, wall_restitution=(0.5,) * 6, rolling_friction=mu_r)
-    contact = ContactParameters(stiffness=8.0e4, **common) if model == "linear" else _hertz(0.5, young=1e9, v=0.1,
+    contact = ContactParameters(stiffness=2.0e3, **common) if model == "linear" else _hertz(0.5, young=1e7, v=0.1,
                                                                                                rolling_friction=mu_r)
     s = DEMSystem(np.array([0.2, 0.1, 0.1]), np.array([[0.01, 0.05, R]]), R, RHO, contact=contact)
     for _ in range(20):  # come to rest on the floor
