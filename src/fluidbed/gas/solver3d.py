@@ -252,11 +252,10 @@ class GasSolver3D:
             a.append(eps_f[c] / A)
 
         deps_dt = (eps_new - self.eps) / dt
-        rhs = self._divergence([eps_f[c] * star[c] for c in range(3)]) + deps_dt
-        if not np.all(np.isfinite(rhs)):
-            raise GasSolverDivergence("gas solver: non-finite pressure-equation right-hand side "
-                                      f"(first at cell {np.unravel_index(np.argmin(np.isfinite(rhs)), rhs.shape)})")
-        scale = self._continuity_scale([eps_f[c] * star[c] for c in range(3)], deps_dt)
+        fluxes = [eps_f[c] * star[c] for c in range(3)]
+        rhs = self._divergence(fluxes) + deps_dt
+        check_finite(pressure_equation_rhs=rhs)
+        scale = self._continuity_scale(fluxes, deps_dt)
         k = [eps_f[c] * a[c] for c in range(3)]
         p_corr = self.pressure_solver.solve(*k, -rhs, grid.spacing, atol=PRESSURE_TOLERANCE * self.rtol * scale)
         new = []
