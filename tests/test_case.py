@@ -53,6 +53,7 @@ BAD_VALUES = [
     ("gas", "u0", -1.0, ["gas.u0 = -1.0", ">= 0", "m/s"]),
     ("gas", "nz", 1, ["gas.nz = 1", ">= 2"]),
     ("gas", "smoothing_length", -1e-3, ["gas.smoothing_length = -0.001", ">= 0", "in m"]),
+    ("gas", "distributor_pressure_drop", 0.0, ["gas.distributor_pressure_drop = 0.0", "> 0", "Pa"]),
     ("time", "dt", -1e-5, ["time.dt = -1e-05", "> 0"]),
     ("time", "t_end", float("inf"), ["time.t_end = inf", "not a finite number", "> 0"]),
     ("output", "checkpoint_minutes", float("nan"), ["output.checkpoint_minutes = nan", "finite"]),
@@ -257,6 +258,8 @@ def test_u0_relative_to_umf():
     heavier = case_from_dict(editable(dump))
     assert heavier.gas.u0 == pytest.approx(1.5 * float(umf_wen_yu(4e-3, 5000.0, 1.205, 1.8e-5)), rel=1e-12)
     del data["gas"]["u0_over_umf"]
+    plate = dict(data, gas=dict(data["gas"], u0=0.0, distributor_pressure_drop=50.0))
+    assert "gas.distributor_pressure_drop = 50.0 Pa needs gas.u0 > 0" in error_of(plate)
     data["gas"]["u0_over_umf"] = 90.0
     with pytest.raises(CaseError, match=r"gas\.u0_over_umf = 90\.0: gives u0 = 153\.1 m/s .*allowed: u0 <= 100 m/s"):
         case_from_dict(data)

@@ -25,15 +25,19 @@ U_MF = float(umf_wen_yu(D, RHO_P, RHO_F, MU))
 LX, LY, LZ = 0.096, 0.012, 0.4
 
 
-def small_case(u0, wall_friction=0.3, ly=LY, count=1200):
-    """1200 spheres of 4 mm (a bed 0.067 m high) in a 0.096 x 0.012 x 0.4 m slab, 12 mm gas cells."""
+def small_case(u0, wall_friction=0.3, ly=LY, count=1200, plate=None):
+    """1200 spheres of 4 mm (a bed 0.067 m high) in a 0.096 x 0.012 x 0.4 m slab, 12 mm gas cells; ``plate``:
+    the distributor's pressure drop [Pa] (None: the inflow fixed on every cell)."""
+    gas = {"u0": u0, "nx": 8, "nz": 33, "density": RHO_F, "viscosity": MU}
+    if plate is not None:
+        gas["distributor_pressure_drop"] = plate
     return case_from_dict({
         "name": "small",
         "domain": {"lx": LX, "ly": ly, "lz": LZ},
         "particles": {"diameter": D, "density": RHO_P, "count": count, "seed": 5},
         "contact": {"restitution": 0.9, "friction": 0.3},
         "walls": {"friction": wall_friction},
-        "gas": {"u0": u0, "nx": 8, "nz": 33, "density": RHO_F, "viscosity": MU},
+        "gas": gas,
         "time": {"settle_time": 0.4},
     })
 
@@ -52,9 +56,12 @@ def _gas_head(sim):
     return RHO_F * 9.81 * LZ
 
 
-def test_fixed_bed_pressure_drop_is_ergun(packed_bed):
+@pytest.mark.parametrize("plate", [None, 150.0])
+def test_fixed_bed_pressure_drop_is_ergun(packed_bed, plate):
+    """Also over a distributor plate of 150 Pa (a fifth of the bed's drop): the bed's drop is the same,
+    and the plenum stands the plate's drop above the bed's pressure at the plate."""
     u0 = 0.5 * U_MF
-    sim = Simulation(scale(small_case(u0)), bed=packed_bed)
+    sim = Simulation(scale(small_case(u0, plate=plate)), bed=packed_bed)
     for _ in range(400):
         sim.coupling.advance(move_particles=False)
     gas = sim.gas
@@ -66,6 +73,8 @@ def test_fixed_bed_pressure_drop_is_ergun(packed_bed):
     assert measured == pytest.approx(expected, rel=0.03)
     # steady state: what flows in flows out
     assert gas.outflow() == pytest.approx(gas.inflow(), rel=1e-8)
+    if plate is not None:
+        assert gas.plenum_pressure - gas.pressure_drop() == pytest.approx(plate, rel=0.02)
 
 
 def test_fluidized_bed_carries_its_weight(packed_bed):

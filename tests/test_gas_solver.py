@@ -1,8 +1,11 @@
-"""Gas solver: empty box, packed bed (Ergun), moving void-fraction bump, jet, checkpoints."""
+"""Gas solver: empty box, packed bed (Ergun), moving void-fraction bump, jet, a plate under a plenum,
+checkpoints."""
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
+from fluidbed.correlations import ergun_pressure_gradient
 from fluidbed.gas.drag import beta_gidaspow
 from fluidbed.gas.grid import Grid2D
 from fluidbed.gas.solver import GasSolver, GasSolverDivergence, face_void_fraction
@@ -122,6 +125,78 @@ def test_jet_outflow_balances_inflow():
         assert s.outflow() == pytest.approx(expected, rel=1e-8)
     w_row = s.w[:, 10]
     assert w_row[7] > 3.0 and w_row[0] < 1.0  # the jet is still there 10 cells up
+
+
+@pytest.mark.parametrize("plate_share", [0.05, 3.0, None])
+def test_a_plate_under_a_plenum_shares_the_flow_between_two_columns_as_their_resistance_says(plate_share):
+    """Two packed columns (eps 0.4 and 0.5) kept apart by a baffle stand on one porous plate fed by a
+    plenum: each takes the flow F at which the plate's drop R F and its own Ergun drop over the whole
+    height (the half cell above the plate included) add up to the same plenum pressure, the two flows
+    summing to 2 U0. A weak plate (5 % of the bed's drop) lets the
+    open column take 2.4 times the dense one's flow, a strong one (3 times) only 1.3 times; without a
+    plate resistance (None) the inflow stays fixed, U0 on both."""
+    d, u0 = 0.5e-3, 0.2
+    g = Grid2D(8, 24, 0.04, 0.12, 0.01)
+    eps = np.where(g.x_centres[:, None] < 0.02, 0.4, 0.5) * np.ones(g.shape)
+    height = g.lz
+    R = None if plate_share is None else plate_share * ergun_pressure_gradient(u0, 0.45, d, RHO, MU) * height / u0
+    s = GasSolver(g, RHO, MU, u0, distributor_resistance=R, side_walls="free_slip", eps=eps, g=0.0)
+    eps_u, eps_w = face_void_fraction(eps)
+    beta = np.vectorize(beta_gidaspow)  # Ergun's equation below eps = 0.8
+    for _ in range(50):
+        B_u = beta(eps_u, np.abs(s.u), d, RHO, MU)
+        B_u[4] = 1e12  # the baffle: the x-faces between the columns pass no gas
+        B_w = beta(eps_w, np.abs(s.w), d, RHO, MU)
+        B_w[:, 0] *= 0.5  # on the bottom faces, the drag of the half cell above them per full cell volume
+        w_old = s.w.copy()
+        assert s.step(1e-3, eps, B_u, None, B_w, None) < 1e-12
+        if np.abs(s.w - w_old).max() < 1e-10:
+            break
+    else:
+        raise AssertionError("the packed bed did not become steady")
+    flow = eps_w[:, 0] * s.w[:, 0]
+    assert flow.mean() == pytest.approx(u0, rel=1e-12)  # the plate passes U0 in total
+    if R is None:
+        assert flow == pytest.approx(u0, rel=1e-12)
+        return
+    dense = brentq(lambda f: R * f + ergun_pressure_gradient(f, 0.4, d, RHO, MU) * height
+                   - R * (2 * u0 - f) - ergun_pressure_gradient(2 * u0 - f, 0.5, d, RHO, MU) * height, 0, 2 * u0)
+    assert flow[:4] == pytest.approx(dense, rel=1e-4)
+    assert flow[4:] == pytest.approx(2 * u0 - dense, rel=1e-4)
+    assert s.plenum_pressure == pytest.approx(R * dense + ergun_pressure_gradient(dense, 0.4, d, RHO, MU) * height,
+                                              rel=1e-4)
+    assert (2 * u0 - dense) / dense > (2.0 if plate_share < 1 else 1.2)  # the split tells the plates apart
+
+
+def test_a_plate_keeps_continuity_and_its_total_flow_as_a_void_passes_over_it():
+    """A void rising from the plate: the flow through the plate follows it (most gas enters under the
+    void, whose bed above resists least), the total stays U0 and the discrete continuity holds."""
+    g = Grid2D(16, 32, 0.16, 0.32, 0.02)
+    X, Z = np.meshgrid(g.x_centres, g.z_centres, indexing="ij")
+    d, u0 = 0.5e-3, 0.3
+
+    def eps_at(t):  # a bed of eps 0.45 to 0.2 m with a void rising from the plate at 0.5 m/s
+        bed = np.where(Z < 0.2, 0.45, 1.0)
+        return bed + (1.0 - bed) * np.exp(-((X - 0.08) ** 2 + (Z - 0.02 - 0.5 * t) ** 2) / 0.02**2)
+
+    s = GasSolver(g, RHO, MU, u0, distributor_resistance=100.0 / u0, eps=eps_at(0.0))
+    beta = np.vectorize(beta_gidaspow)
+    dt, t = 1e-3, 0.0
+    for _ in range(40):
+        eps_old = s.eps.copy()
+        t += dt
+        eps_u, eps_w = face_void_fraction(eps_at(t))
+        B_w = beta(eps_w, np.abs(s.w), d, RHO, MU)
+        B_w[:, 0] *= 0.5  # the half cell's drag per full cell volume, as cloud in cell spreads it
+        assert s.step(dt, eps_at(t), beta(eps_u, np.abs(s.u), d, RHO, MU), None, B_w, None) < 1e-10
+        assert np.abs(discrete_continuity(s, eps_old, dt)).max() < 1e-8
+        flow = eps_w[:, 0] * s.w[:, 0]
+        assert flow.mean() == pytest.approx(u0, rel=1e-12)
+    assert flow[7:9].mean() > 1.5 * flow[[0, -1]].mean()  # under the void, at x = 0.08 m, the plate passes most
+    # the plate's drop, plenum to plate, is its resistance times the flow through it, on the mean 100 Pa,
+    # against the bed's pressure at the plate extrapolated from its two bottom rows (which the void above
+    # the plate bends: 6 % off). Taken to the bottom cell centres, the drop would be 55 Pa.
+    assert s.plenum_pressure - s.pressure_drop() == pytest.approx(100.0, rel=0.1)
 
 
 def test_state_dict_roundtrip_and_divergence_error():

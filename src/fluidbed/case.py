@@ -168,6 +168,12 @@ class Gas(_Table):
                                                   "of u0: U_mf is Wen-Yu's of the real particles and gas (the "
                                                   "'U_mf (Wen-Yu)' row of fluidbed scale) [-]")
     jets: list[Jet] = Field(default_factory=list)
+    distributor_pressure_drop: float | None = Field(
+        None, gt=0.0, le=1.0e7,
+        description="pressure drop of the distributor plate at u0 [Pa]: a plenum under a porous plate whose "
+                    "flow through each bottom cell follows the pressure above it (linearly: the plate's "
+                    "resistance is this / u0), u0 in total; jets keep their own velocity. None = the "
+                    "inflow fixed on every cell, as a plate of infinite pressure drop gives")
     nx: int = Field(15, ge=1, le=2000, description="gas cells across the width")
     nz: int = Field(45, ge=2, le=4000, description="gas cells over the height")
     drag: str = Field("gidaspow", description="gas-particle drag law, a name of fluidbed.gas.drag.DRAG_LAW_REGISTRY "
@@ -253,6 +259,14 @@ class Case(_Table):
             raise ValueError(f"gas.u0_over_umf = {ratio}: gives u0 = {u0:.4g} m/s with U_mf (Wen-Yu) = "
                              f"{u_mf:.4g} m/s (allowed: u0 <= 100 m/s, u0_over_umf <= {100.0 / u_mf:.4g})")
         object.__setattr__(self, "gas", g.model_copy(update={"u0": u0}))  # frozen: set once, while validating
+        return self
+
+    @model_validator(mode="after")
+    def _plate_has_a_flow(self) -> "Case":
+        """A distributor pressure drop is a resistance Delta P_d / u0: it needs a flow."""
+        if self.gas.distributor_pressure_drop is not None and self.gas.u0 == 0.0:
+            raise ValueError(f"gas.distributor_pressure_drop = {self.gas.distributor_pressure_drop} Pa needs "
+                             f"gas.u0 > 0 (it is the plate's drop at u0; allowed with u0 = 0: none)")
         return self
 
     @model_validator(mode="after")

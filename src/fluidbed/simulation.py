@@ -69,6 +69,8 @@ class Simulation:
             self.grid = Grid2D(case.gas.nx, case.gas.nz, case.domain.lx, case.domain.lz, case.domain.ly)
             solver = GasSolver(self.grid, scaled.gas_density, scaled.gas_viscosity, scaled.u0,
                                jets=[(j.x_min, j.x_max, j.velocity) for j in case.gas.jets],
+                               distributor_resistance=(None if case.gas.distributor_pressure_drop is None
+                                                       else case.gas.distributor_pressure_drop / scaled.u0),
                                side_walls=case.gas.side_walls.replace("-", "_"),
                                wall_friction=case.gas.wall_friction)
             self.coupling = GasCoupling(self.dem, self.grid, solver, case.gas.drag,

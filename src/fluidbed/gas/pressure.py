@@ -40,8 +40,9 @@ BANDED_LIMIT = 256
 """Largest half-bandwidth min(nx, nz) solved by the banded Cholesky factorisation."""
 
 
-def _stencil(k_u: np.ndarray, k_w: np.ndarray, dx: float, dz: float):
-    """The couplings of M: x-neighbours (nx-1, nz), z-neighbours (nx, nz-1), and the diagonal (nx, nz)."""
+def _stencil(k_u: np.ndarray, k_w: np.ndarray, dx: float, dz: float, bottom=None):
+    """The couplings of M: x-neighbours (nx-1, nz), z-neighbours (nx, nz-1), and the diagonal (nx, nz);
+    ``bottom`` (nx,) [1/(Pa s)], when given, is added to the diagonal of the bottom cells."""
     nx, nz = k_w.shape[0], k_u.shape[1]
     cx = k_u[1:-1] / dx**2
     cz = k_w[:, 1:-1] / dz**2
@@ -51,15 +52,18 @@ def _stencil(k_u: np.ndarray, k_w: np.ndarray, dx: float, dz: float):
     diag[:, :-1] += cz
     diag[:, 1:] += cz
     diag[:, -1] += k_w[:, -1] / (dz * 0.5 * dz)
+    if bottom is not None:
+        diag[:, 0] += bottom
     return cx, cz, diag
 
 
-def pressure_matrix(k_u: np.ndarray, k_w: np.ndarray, dx: float, dz: float) -> sp.csc_matrix:
+def pressure_matrix(k_u: np.ndarray, k_w: np.ndarray, dx: float, dz: float, bottom=None) -> sp.csc_matrix:
     """M = -div(k grad) for cell values (nx, nz), cell index i * nz + k, with face coefficients k_u (nx+1, nz),
-    k_w (nx, nz+1): no flux through the side walls and the bottom (their k is ignored), p' = 0 half a
-    cell above the top cell centres."""
+    k_w (nx, nz+1): no flux through the side walls (their k is ignored), p' = 0 half a cell above the top
+    cell centres; through the bottom no flux, or with ``bottom`` (nx,) [1/(Pa s)] a flux -bottom p' dz out of
+    each bottom cell (a distributor whose flow follows the pressure above it: :class:`~fluidbed.gas.solver.GasSolver`)."""
     nx, nz = k_w.shape[0], k_u.shape[1]
-    cx, cz, diag = _stencil(k_u, k_w, dx, dz)
+    cx, cz, diag = _stencil(k_u, k_w, dx, dz, bottom)
     index = np.arange(nx * nz).reshape(nx, nz)
     rows = np.concatenate([index[:-1].ravel(), index[1:].ravel(), index[:, :-1].ravel(), index[:, 1:].ravel(),
                            index.ravel()])
@@ -69,18 +73,24 @@ def pressure_matrix(k_u: np.ndarray, k_w: np.ndarray, dx: float, dz: float) -> s
     return sp.csc_matrix((data, (rows, cols)), shape=(nx * nz, nx * nz))
 
 
-def solve_pressure(k_u: np.ndarray, k_w: np.ndarray, b: np.ndarray, dx: float, dz: float) -> np.ndarray:
-    """p' (nx, nz) with M p' = b (:func:`pressure_matrix`), to round-off. Non-finite input gives a
-    non-finite p' (the caller's continuity check reports it); a matrix that is not positive definite
-    raises numpy.linalg.LinAlgError."""
-    nx, nz = b.shape
+def solve_pressure(k_u: np.ndarray, k_w: np.ndarray, b: np.ndarray, dx: float, dz: float,
+                   bottom=None) -> np.ndarray:
+    """p' (nx, nz) with M p' = b (:func:`pressure_matrix`, ``bottom`` as there), to round-off; b may hold
+    several right-hand sides, (m, nx, nz), solved with one factorisation (p' then (m, nx, nz)). Non-finite
+    input gives a non-finite p' (the caller's continuity check reports it); a matrix that is not positive
+    definite raises numpy.linalg.LinAlgError."""
+    many = b.ndim == 3
+    b = b if many else b[None]
+    m, nx, nz = b.shape
     if min(nx, nz) > BANDED_LIMIT:
-        return splu(pressure_matrix(k_u, k_w, dx, dz), permc_spec="MMD_AT_PLUS_A").solve(b.ravel()).reshape(nx, nz)
-    cx, cz, diag = _stencil(k_u, k_w, dx, dz)
+        lu = splu(pressure_matrix(k_u, k_w, dx, dz, bottom), permc_spec="MMD_AT_PLUS_A")
+        x = lu.solve(b.reshape(m, nx * nz).T).T.reshape(m, nx, nz)
+        return x if many else x[0]
+    cx, cz, diag = _stencil(k_u, k_w, dx, dz, bottom)
     if nx > nz:  # number the cells along the shorter axis first: i * nz + k, half-bandwidth nz
-        near, far, diag, b = cz, cx, diag, b
+        near, far, diag = cz, cx, diag
     else:  # k * nx + i, half-bandwidth nx
-        near, far, diag, b = cx.T, cz.T, diag.T, b.T
+        near, far, diag, b = cx.T, cz.T, diag.T, b.transpose(0, 2, 1)
     rows, w = diag.shape  # w cells along the fast axis, rows of them
     # upper banded storage: ab[w + r - c, c] = M[r, c] for c >= r
     ab = np.zeros((w + 1, rows * w))
@@ -89,9 +99,11 @@ def solve_pressure(k_u: np.ndarray, k_w: np.ndarray, b: np.ndarray, dx: float, d
     coupling[:, 1:] = -near  # cell (r, q - 1) with (r, q)
     ab[w - 1] = coupling.ravel()
     ab[0, w:] = -far.ravel()  # cell (r - 1, q) with (r, q)
-    x = cho_solve_banded((cholesky_banded(ab, check_finite=False), False), b.ravel(), check_finite=False)
-    x = x.reshape(rows, w)
-    return x if nx > nz else x.T
+    x = cho_solve_banded((cholesky_banded(ab, check_finite=False), False), b.reshape(m, rows * w).T,
+                         check_finite=False)
+    x = x.T.reshape(m, rows, w)
+    x = x if nx > nz else x.transpose(0, 2, 1)
+    return x if many else x[0]
 
 
 def pressure_matrix_3d(k_x: np.ndarray, k_y: np.ndarray, k_z: np.ndarray, spacing) -> sp.csr_matrix:

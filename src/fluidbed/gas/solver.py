@@ -35,7 +35,18 @@ Discretisation (finite volumes, MAC staggering, see grid.py):
 Boundaries:
 
 * bottom (distributor, z = 0): superficial velocity eps w = U0, overridden on the faces
-  whose centre lies in a jet's [x_min, x_max]; tangential u = 0;
+  whose centre lies in a jet's [x_min, x_max]; tangential u = 0. Or, with a distributor
+  resistance R [Pa s/m], a plenum under a porous plate: the superficial velocity F through each
+  (non-jet) bottom face is (P - p_f) / R, p_f the pressure on the face and P the plenum
+  pressure, which takes the value that keeps the plate's total flow at U0 times its area. The
+  face pressure is the bottom cell's new pressure p_b plus the drop over the half cell
+  between them, which the drag of its particles and the gas head make (B and BV on the bottom
+  faces are that drag per full cell volume, as cloud in cell spreads it: the half cell's own
+  coefficients are twice these): p_f = p_b + dz (B F / eps_f^2 - BV / eps_f) + rho_f g dz / 2.
+  So F = (P - p_b + q) / R_b with R_b = R + dz B / eps_f^2 and q = dz BV / eps_f - rho_f g dz / 2.
+  p_b enters implicitly: 1 / (R_b dz) on the bottom cells' diagonal of the pressure equation,
+  which is solved for the plenum at 0 and for a unit plenum pressure (one factorisation, two
+  right-hand sides), P following from the total flow;
 * top (z = lz): pressure outlet, p = 0 on the face (ghost cell p_ghost = -p), outlet
   velocity solved with the others; zero normal gradient of u and w above;
 * side walls (x = 0, lx): u = 0; tangential w no-slip (w = 0 on the wall) or free-slip;
@@ -271,7 +282,10 @@ class GasSolver:
     Parameters (SI): grid; rho_f gas density [kg/m^3]; mu viscosity [Pa s]; u0 superficial
     inflow velocity through the distributor [m/s]; jets: iterable of (x_min, x_max, U) [m, m,
     m/s], superficial velocity U on the bottom faces whose centre lies in [x_min, x_max]
-    (later jets win where they overlap); side_walls: "no_slip" or "free_slip"; wall_friction:
+    (later jets win where they overlap); distributor_resistance: None (the inflow as given on
+    every face) or R > 0 [Pa s/m], the distributor's pressure drop per superficial velocity
+    (Delta P_d / U0): the other faces' flow then follows the pressure above them from a plenum,
+    U0 in total (module docstring); side_walls: "no_slip" or "free_slip"; wall_friction:
     add the Hele-Shaw front/back-wall friction; g: gravity [m/s^2] along -z; eps: initial
     void fraction (nx, nz), default 1; rtol: allowed continuity residual, relative to the
     largest flux divergence term.
@@ -288,6 +302,7 @@ class GasSolver:
         mu: float,
         u0: float,
         jets=(),
+        distributor_resistance: float | None = None,
         side_walls: str = "no_slip",
         wall_friction: bool = False,
         g: float = 9.81,
@@ -303,6 +318,16 @@ class GasSolver:
         self.wall_friction = bool(wall_friction)
         self.rtol = float(rtol)
         self.inflow_superficial = inflow_profile(grid.x_centres, grid.dx, u0, jets)
+        if distributor_resistance is not None and not (0.0 < distributor_resistance < np.inf):
+            raise ValueError(f"distributor_resistance must be positive and finite [Pa s/m], got {distributor_resistance}")
+        self.distributor_resistance = distributor_resistance
+        # the plate: the faces whose flow follows the plenum (not those of a jet), and their total
+        self.plate = np.ones(grid.nx, dtype=bool)
+        for x_min, x_max, _ in jets:
+            self.plate &= ~((grid.x_centres >= x_min) & (grid.x_centres <= x_max))
+        if distributor_resistance is not None and not self.plate.any():
+            raise ValueError("a distributor resistance needs bottom faces outside the jets: the jets cover them all")
+        self.plenum_pressure = float("nan")  # P [Pa], set by each step with a distributor resistance
 
         self.eps = np.ones(grid.shape) if eps is None else checked_void_fraction(eps, grid.shape)
         _, eps_w = face_void_fraction(self.eps)
@@ -317,7 +342,8 @@ class GasSolver:
         Face arrays, x-faces (nx+1, nz) and z-faces (nx, nz+1), None meaning zero:
         B_u, B_w implicit drag coefficient [kg/(m^3 s)] (>= 0); BV_u, BV_w the matching
         target term B V [N/m^3]; S_u, S_w explicit sources [N/m^3]. Values on the side-wall
-        and bottom faces are ignored. Stability is the caller's: see max_stable_dt.
+        faces are ignored, and on the bottom faces unless a distributor resistance is given
+        (they then give the drop over the bottom half cells, module docstring). Stability is the caller's: see max_stable_dt.
         Returns the relative continuity residual. Raises GasSolverDivergence (state
         unchanged) on NaN/inf or a residual above rtol.
         """
@@ -369,8 +395,12 @@ class GasSolver:
         a_u = eps_u / A_u
         a_w = eps_w / A_w
         deps_dt = (eps_new - self.eps) / dt
-        rhs = self._divergence(eps_u * u_star, eps_w * w_star) + deps_dt
-        p_corr = solve_pressure(eps_u * a_u, eps_w * a_w, -rhs, dx, dz)
+        if self.distributor_resistance is None:
+            rhs = self._divergence(eps_u * u_star, eps_w * w_star) + deps_dt
+            p_corr = solve_pressure(eps_u * a_u, eps_w * a_w, -rhs, dx, dz)
+        else:
+            p_corr = self._plenum_correction(w_star, eps_u * u_star, eps_u * a_u, eps_w, a_w, deps_dt,
+                                             B_w[:, 0], BV_w[:, 0])
         u_new = u_star
         u_new[1:-1] -= a_u[1:-1] * (p_corr[1:] - p_corr[:-1]) / dx
         w_new = w_star
@@ -381,6 +411,30 @@ class GasSolver:
         residual = self._check_continuity(eps_u * u_new, eps_w * w_new, deps_dt, u_new, w_new, p_new)
         self.u, self.w, self.p, self.eps = u_new, w_new, p_new, eps_new
         return residual
+
+    def _plenum_correction(self, w_star, flux_u, k_u, eps_w, a_w, deps_dt, B_b, BV_b):
+        """p' of a step through a plate from a plenum (module docstring), with B_b, BV_b the drag terms on
+        the bottom faces; sets the plate faces of ``w_star`` to their new flow and ``plenum_pressure``."""
+        grid, plate, dz = self.grid, self.plate, self.grid.dz
+        eps_b = eps_w[plate, 0]
+        R = self.distributor_resistance + dz * B_b[plate] / eps_b**2  # the plate and the half cell above it
+        q = dz * BV_b[plate] / eps_b - 0.5 * self.rho_f * self.g * dz
+        p_old = self.p[plate, 0]
+        # the flux (P - p^n - p' + q) / R: its p^n and q parts in the right-hand side, its p' part in the matrix
+        w_star[plate, 0] = (q - p_old) / R / eps_b
+        rhs = self._divergence(flux_u, eps_w * w_star) + deps_dt
+        unit = np.zeros(grid.shape)
+        unit[plate, 0] = 1.0 / (R * dz)  # the flux per unit plenum pressure, into the bottom cells
+        bottom = np.zeros(grid.nx)
+        bottom[plate] = 1.0 / (R * dz)
+        rhs_p, response = solve_pressure(k_u, eps_w * a_w, np.stack([-rhs, unit]), grid.dx, dz, bottom=bottom)
+        # the plenum pressure that makes the plate's total flow its U0 times its width
+        total = self.inflow_superficial[plate].sum()
+        P = (total + ((p_old + rhs_p[plate, 0] - q) / R).sum()) / ((1.0 - response[plate, 0]) / R).sum()
+        self.plenum_pressure = float(P)
+        p_corr = rhs_p + P * response
+        w_star[plate, 0] = (P - p_old - p_corr[plate, 0] + q) / R / eps_b
+        return p_corr
 
     def _divergence(self, flux_u, flux_w):
         """Cell divergence [1/s] of face fluxes eps_f u (nx+1, nz), eps_f w (nx, nz+1)."""
@@ -430,7 +484,8 @@ class GasSolver:
         return float(np.mean(1.5 * self.p[:, 0] - 0.5 * self.p[:, 1]))
 
     def inflow(self) -> float:
-        """Volumetric gas inflow through the distributor [m^3/s]: sum of eps w dx depth."""
+        """Volumetric gas inflow through the distributor [m^3/s]: sum of eps w dx depth (the given
+        inflow, which a distributor resistance redistributes over the plate but keeps in total)."""
         return float(self.inflow_superficial.sum() * self.grid.dx * self.grid.depth)
 
     def outflow(self) -> float:
