@@ -180,7 +180,6 @@ def test_one_and_two_threads_agree(settled_bed):
         s.vel += 0.05  # stir it so that contacts change and lists are rebuilt
         s.step(400)
         results.append(s.by_id(s.pos))
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     np.testing.assert_array_equal(results[0], results[1])  # bit-for-bit: the stripe order is fixed
 
 
