@@ -86,7 +86,7 @@ def test_fluidized_bed_carries_its_weight(packed_bed):
     sim = Simulation(scale(small_case(2.0 * U_MF, wall_friction=0.0)), bed=packed_bed)
     sim.run(0.3)
     samples, loads, steps = [], [], []
-    while sim.time < 2.3:
+    while sim.time < 1.3:  # 1 s of a bubbling bed: the sum below is within 1 % of the weight, 2 s too
         t0 = sim.time
         sim.advance()
         samples.append(sim.pressure_drop() - _gas_head(sim))

@@ -21,13 +21,12 @@ def vw():
     return module
 
 
-def _tiny(vw, stiffness=200.0):
+def _tiny(vw, drag="di_felice"):
     """The study's case with 1400 spheres of 3 mm (a static bed 4.6 cm high) in the same box cut to 0.15 m."""
     data = json.loads(load_case(vw.CASE_FILE).model_dump_json())
     data["domain"]["lz"] = 0.15
     data["particles"].update(diameter=3e-3, count=1400)
-    data["contact"]["stiffness"] = stiffness
-    data["gas"].update(nz=30, u0=1.6)
+    data["gas"].update(nz=30, u0=1.6, drag=drag)
     data["time"].update(settle_time=0.05, particle_frame_interval=0.2)
     return case_from_dict(data)
 
@@ -70,13 +69,13 @@ def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, 
     assert longer["run"]["action"] == "resumed" and longer["analysis"]["t_end"] == pytest.approx(0.5, abs=1e-3)
     again = vw.study(case, run, out, t_start=0.2, analyze_only=True)
     assert again["analysis"]["pressure_std"] == longer["analysis"]["pressure_std"]
-    # a fresh run of a changed case: its changes named in the sensitivity table
-    changed, stiff = _tiny(vw, stiffness=400.0), tmp_path / "stiff"
-    vw.study(changed, stiff, tmp_path / "stiff_report", t_end=0.4, t_start=0.2, progress=False)
-    both = vw.study(case, run, out, t_start=0.2, analyze_only=True, sensitivity=[str(stiff)])
+    # a fresh run of a changed case (the same packed bed: a gas key): its changes named in the sensitivity table
+    changed, other = _tiny(vw, drag="gidaspow"), tmp_path / "gidaspow"
+    vw.study(changed, other, tmp_path / "gidaspow_report", t_end=0.3, t_start=0.2, progress=False)
+    both = vw.study(case, run, out, t_start=0.2, analyze_only=True, sensitivity=[str(other)])
     row = both["sensitivity"][0]
-    assert row["kind"] == "fresh run" and row["changes"] == "contact.stiffness = 400.0"
-    assert "| `" + str(stiff) + "` | contact.stiffness = 400.0 |" in (out / "README.md").read_text(encoding="utf-8")
+    assert row["kind"] == "fresh run" and row["changes"] == "gas.drag = 'gidaspow'"
+    assert "| `" + str(other) + "` | gas.drag = 'gidaspow' |" in (out / "README.md").read_text(encoding="utf-8")
     # the branch beside the run's own numbers over the same window (its branch point + SETTLE to the end)
     monkeypatch.setattr(vw, "SETTLE", 0.05)
     beside = vw.study(case, run, out, t_start=0.2, analyze_only=True, sensitivity=[str(rolling)])
@@ -88,7 +87,7 @@ def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, 
     assert same["pressure_std"] == vw.study(case, run, tmp_path / "window", t_start=same["t_start"],
                                             analyze_only=True)["analysis"]["pressure_std"]
     # another case in the study's folder is refused, naming the key
-    with pytest.raises(ValueError, match="contact.stiffness"):
+    with pytest.raises(ValueError, match="gas.drag"):
         vw.study(changed, run, out, analyze_only=True)
 
 

@@ -187,8 +187,12 @@ class DEMSystem:
         return self.pos.shape[0]
 
     def _cell_grid(self) -> CellGrid:
-        """The cell grid of the list build: cells at least the largest contact distance plus the skin."""
-        return CellGrid(self.box, 2.0 * float(self.radius.max(initial=0.0)) + self.skin)
+        """The cell grid of the list build: cells at least the largest contact distance plus the skin, and
+        at least 1/8 of the box volume per particle. A bed has particles enough for the contact distance to
+        set the size; in a sparse box (a lone sphere falling down a tall column) the second bound keeps
+        the sort at each rebuild, which passes over every cell, from costing millions of empty cells."""
+        sparse = (float(np.prod(self.box)) / (8.0 * max(self.n, 1))) ** (1.0 / 3.0)
+        return CellGrid(self.box, max(2.0 * float(self.radius.max(initial=0.0)) + self.skin, sparse))
 
     def contact_time(self) -> float:
         """Contact duration t_c of the lightest particle with one like it [s]."""
