@@ -35,6 +35,14 @@ so a wider skin than the usual 0.1-0.2 d pays: measured in the developed paper b
 simulated second at skin 0.2 / 0.3 / 0.4 / 0.6 d: 80 / 81 / 63 / 62 s at K = 32 and
 316 / 268 / 259 / 248 s at K = 16 (a 0.2 m slice), BENCHMARKS.md."""
 
+MAX_CELLS_PER_PARTICLE = 64
+MIN_CELL_BOUND = 65536
+"""The list build's cell grid has at most max(MAX_CELLS_PER_PARTICLE N, MIN_CELL_BOUND) cells
+(:meth:`DEMSystem._cell_grid`). Beds have far fewer (the paper's bed: 0.38 cells per particle at K = 32,
+0.48 at K = 16), so only sparse boxes see the bound: the sort of a lone 0.8 mm sphere in a
+0.05 x 0.012 x 0.6 m column took 2.7 ms over its 235 000 cells of the contact distance, 0.05 ms over
+the 57 000 of the bound (a test's falling sphere rebuilds its list every 30 steps or so)."""
+
 
 class TimeStepError(ValueError):
     """A time step too large for the contact law."""
@@ -188,10 +196,13 @@ class DEMSystem:
 
     def _cell_grid(self) -> CellGrid:
         """The cell grid of the list build: cells at least the largest contact distance plus the skin, and
-        at least 1/8 of the box volume per particle. A bed has particles enough for the contact distance to
-        set the size; in a sparse box (a lone sphere falling down a tall column) the second bound keeps
-        the sort at each rebuild, which passes over every cell, from costing millions of empty cells."""
-        sparse = (float(np.prod(self.box)) / (8.0 * max(self.n, 1))) ** (1.0 / 3.0)
+        no more of them than ``MAX_CELLS_PER_PARTICLE`` per particle (or ``MIN_CELL_BOUND`` in all). A bed
+        has particles enough for the contact distance alone to set the size; in a sparse box (a lone sphere
+        falling down a tall column) the bound keeps the sort at each rebuild, which passes
+        over every cell, from costing more than the step, and the cells small enough that a few particles
+        in one corner of the box still find few candidates."""
+        cells = max(MAX_CELLS_PER_PARTICLE * self.n, MIN_CELL_BOUND)
+        sparse = (float(np.prod(self.box)) / cells) ** (1.0 / 3.0)
         return CellGrid(self.box, max(2.0 * float(self.radius.max(initial=0.0)) + self.skin, sparse))
 
     def contact_time(self) -> float:
