@@ -101,3 +101,12 @@ def test_set_changes_the_studied_case_and_a_bad_key_is_one_line(vw, tmp_path, mo
     assert vw.main(["--runs", str(tmp_path), "--set", "contact.rolling=0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "contact.rolling" in err[0] and "rolling_friction" in err[0]
+
+
+def test_a_run_folder_from_before_the_cost_records_reports_no_cost(vw, tmp_path):
+    """A run folder begun before legs.jsonl (its log.txt only) is analysed all the same; its cost is 'not
+    recorded' rather than a guess parsed from the log."""
+    (tmp_path / "log.txt").write_text("2026-12-21 11:10:00 packed bed of 17562 particles ready in 276.4 s\n")
+    assert vw.run_cost(tmp_path) is None
+    line = vw._cost_line({"cost": None}, {})
+    assert line.startswith("Cost: not recorded")

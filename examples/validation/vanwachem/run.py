@@ -38,7 +38,7 @@ from fluidbed.analysis.figures import plot_pressure_spectrum, plot_void_fraction
 from fluidbed.case import CaseError, apply_setting, case_differences, case_from_dict, editable, load_case
 from fluidbed.correlations import G
 from fluidbed.machine import load_average, machine_info
-from fluidbed.io.run_folder import RunFolder
+from fluidbed.io.run_folder import RunFolder, RunFolderError
 from fluidbed.runner import ensure_run
 from fluidbed.similarity import scale
 
@@ -139,12 +139,21 @@ def other_run(case, path: Path, t_start: float) -> dict:
         kind, start = f"branch of {source} at t = {t_branch:.4g} s", t_branch + SETTLE
     row = analyse(path, start)
     row.pop("_series")
-    cost = folder.cost()
+    cost = run_cost(path)
     return {"run": str(path), "kind": kind, "changes": changes or "none", **row,
-            "wall_per_simulated_s": cost["wall_per_simulated_s"]}
+            "wall_per_simulated_s": None if cost is None else cost["wall_per_simulated_s"]}
 
 
-def same_window(run_dir: Path, analysis: dict, rows: list[dict], cost: dict) -> list[dict]:
+def run_cost(run_dir: Path) -> dict | None:
+    """The run's cost records (RunFolder.cost), or None for a run folder begun before fluidbed kept them
+    (its log.txt is for reading only): the report then says the cost was not recorded."""
+    try:
+        return RunFolder(run_dir).cost()
+    except RunFolderError:
+        return None
+
+
+def same_window(run_dir: Path, analysis: dict, rows: list[dict], cost: dict | None) -> list[dict]:
     """This study's run over each window of its branches that ends where the run ends (the branches went
     on beside it from one of its checkpoints): the same developed bed, over the same time, without the
     change."""
@@ -155,7 +164,7 @@ def same_window(run_dir: Path, analysis: dict, rows: list[dict], cost: dict) -> 
         row = analyse(run_dir, start)
         row.pop("_series")
         out.append({"run": str(run_dir), "kind": "this run", "changes": "— (this study's run, the branches' window)",
-                    **row, "wall_per_simulated_s": cost["wall_per_simulated_s"]})
+                    **row, "wall_per_simulated_s": None if cost is None else cost["wall_per_simulated_s"]})
     return out
 
 
@@ -222,6 +231,18 @@ def _within(key: str, value) -> str:
     return "yes" if target[0] <= value <= target[1] else "no"
 
 
+def _cost_line(r: dict, m: dict) -> str:
+    cost = r["cost"]
+    if cost is None:
+        return ("Cost: not recorded (the run folder was begun before fluidbed kept cost records; its log.txt "
+                "gives the wall time of each leg).")
+    return (f"Cost: {_num(cost['wall_per_simulated_s'], '.4g')} s of wall time per simulated second over "
+            f"{len(cost['legs'])} leg(s) ({cost['wall_s']:.4g} s for {cost['simulated_s']:.4g} s; making the "
+            f"bed, {cost['bed_wall_s']:.3g} s, not included; the threads are those of the commands that ran the "
+            f"legs) on {m['cpu']} ({m['cores']} cores, shared with other work: load average {r['load_average']} at "
+            f"the end of this call, which had {m['numba_threads']} numba thread(s)).")
+
+
 def readme(r: dict) -> str:
     a, c, m = r["analysis"], r["case"], r["machine"]
     short = a["t_end"] < FULL_T_END - 1e-6
@@ -279,11 +300,7 @@ def readme(r: dict) -> str:
         f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, front/back walls without friction; "
         f"DEM dt = {c['dt']:.4g} s.",
         "",
-        f"Cost: {_num(r['cost']['wall_per_simulated_s'], '.4g')} s of wall time per simulated second over "
-        f"{len(r['cost']['legs'])} leg(s) ({r['cost']['wall_s']:.4g} s for {r['cost']['simulated_s']:.4g} s; making the "
-        f"bed, {r['cost']['bed_wall_s']:.3g} s, not included; the threads are those of the commands that ran the "
-        f"legs) on {m['cpu']} ({m['cores']} cores, shared with other work: load average {r['load_average']} at "
-        f"the end of this call, which had {m['numba_threads']} numba thread(s)).",
+        _cost_line(r, m),
         "",
     ]
     if r["sensitivity"]:
@@ -293,8 +310,9 @@ def readme(r: dict) -> str:
                   "this run over the same window.", "",
                   "| run | changes | window [s] | f(p 45 mm) [Hz] | std p [Pa] | mean H [m] | f(H) [Hz] | ΔP / weight "
                   "| wall s / simulated s |", "|---|---|---|---|---|---|---|---|---|"]
-        for b in [{"run": r["run_dir"], "changes": "— (this study's run)", "wall_per_simulated_s":
-                   r["cost"]["wall_per_simulated_s"], **a}, *r["same_window"], *r["sensitivity"]]:
+        own = None if r["cost"] is None else r["cost"]["wall_per_simulated_s"]
+        for b in [{"run": r["run_dir"], "changes": "— (this study's run)", "wall_per_simulated_s": own, **a},
+                  *r["same_window"], *r["sensitivity"]]:
             lines.append(
                 f"| `{b['run']}` | {b['changes']} | {b['t_start']:.4g}–{b['t_end']:.4g} "
                 f"| {_num(b['pressure_frequency'], '.3g')} | {b['pressure_std']:.3g} | {b['mean_bed_height']:.3f} "
@@ -345,7 +363,7 @@ def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_star
                      "welch_segment": SEGMENT, "branch_settle": SETTLE},
         "case": _case_info(case), "analysis": analysis,
         "experiment": EXPERIMENT, "issue_run": ISSUE_RUN,
-        "cost": RunFolder(run_dir).cost(),
+        "cost": run_cost(run_dir),
         "sensitivity": [other_run(case, Path(b), t_start) for b in sensitivity],
         "figures": figures(series, out_dir),
     }

@@ -343,8 +343,8 @@ class GasSolver:
         B_u, B_w implicit drag coefficient [kg/(m^3 s)] (>= 0); BV_u, BV_w the matching
         target term B V [N/m^3]; S_u, S_w explicit sources [N/m^3]. Values on the side-wall
         faces are ignored, and on the bottom faces unless a distributor resistance is given
-        (they then give the drop over the bottom half cells, module docstring). Stability is the caller's: see max_stable_dt.
-        Returns the relative continuity residual. Raises GasSolverDivergence (state
+        (they then give the drop over the bottom half cells, module docstring). Stability is
+        the caller's: see max_stable_dt. Returns the relative continuity residual. Raises GasSolverDivergence (state
         unchanged) on NaN/inf or a residual above rtol.
         """
         grid = self.grid
