@@ -81,15 +81,20 @@ def check_gas_parameters(nz: int, rho_f: float, mu: float, **walls: str) -> None
         raise ValueError(f"rho_f and mu must be positive, got rho_f={rho_f}, mu={mu}")
 
 
+def on_jet(x_centres: np.ndarray, x_min: float, x_max: float) -> np.ndarray:
+    """The bottom faces a jet over [x_min, x_max] [m] feeds: those whose centre lies in it."""
+    return (x_centres >= x_min) & (x_centres <= x_max)
+
+
 def inflow_profile(x_centres: np.ndarray, dx: float, u0: float, jets) -> np.ndarray:
     """Superficial inflow velocity [m/s] of the bottom faces at ``x_centres`` [m]: u0, and U on the faces whose
     centre lies in a jet's [x_min, x_max] (``jets``: (x_min, x_max, U); later jets win where they overlap)."""
     inflow = np.full(x_centres.shape, float(u0))
     for x_min, x_max, u_jet in jets:
-        on_jet = (x_centres >= x_min) & (x_centres <= x_max)
-        if not on_jet.any():
+        faces = on_jet(x_centres, x_min, x_max)
+        if not faces.any():
             raise ValueError(f"jet [{x_min}, {x_max}] m contains no bottom-face centre (dx = {dx} m)")
-        inflow[on_jet] = float(u_jet)
+        inflow[faces] = float(u_jet)
     return inflow
 
 
@@ -324,7 +329,7 @@ class GasSolver:
         # the plate: the faces whose flow follows the plenum (not those of a jet), and their total
         self.plate = np.ones(grid.nx, dtype=bool)
         for x_min, x_max, _ in jets:
-            self.plate &= ~((grid.x_centres >= x_min) & (grid.x_centres <= x_max))
+            self.plate &= ~on_jet(grid.x_centres, x_min, x_max)
         if distributor_resistance is not None and not self.plate.any():
             raise ValueError("a distributor resistance needs bottom faces outside the jets: the jets cover them all")
         self.plenum_pressure = float("nan")  # P [Pa], set by each step with a distributor resistance
