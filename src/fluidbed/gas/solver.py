@@ -326,7 +326,7 @@ class GasSolver:
         if distributor_resistance is not None and not (0.0 < distributor_resistance < np.inf):
             raise ValueError(f"distributor_resistance must be positive and finite [Pa s/m], got {distributor_resistance}")
         self.distributor_resistance = distributor_resistance
-        # the plate: the faces whose flow follows the plenum (not those of a jet), and their total
+        # the plate: the faces whose flow follows the plenum (not those of a jet)
         self.plate = np.ones(grid.nx, dtype=bool)
         for x_min, x_max, _ in jets:
             self.plate &= ~on_jet(grid.x_centres, x_min, x_max)
@@ -349,8 +349,8 @@ class GasSolver:
         target term B V [N/m^3]; S_u, S_w explicit sources [N/m^3]. Values on the side-wall
         faces are ignored, and on the bottom faces unless a distributor resistance is given
         (they then give the drop over the bottom half cells, module docstring). Stability is
-        the caller's: see max_stable_dt. Returns the relative continuity residual. Raises GasSolverDivergence (state
-        unchanged) on NaN/inf or a residual above rtol.
+        the caller's: see max_stable_dt. Returns the relative continuity residual. Raises
+        GasSolverDivergence (state unchanged) on NaN/inf or a residual above rtol.
         """
         grid = self.grid
         nx, nz, dx, dz = grid.nx, grid.nz, grid.dx, grid.dz
@@ -428,10 +428,10 @@ class GasSolver:
         # the flux (P - p^n - p' + q) / R: its p^n and q parts in the right-hand side, its p' part in the matrix
         w_star[plate, 0] = (q - p_old) / R / eps_b
         rhs = self._divergence(flux_u, eps_w * w_star) + deps_dt
-        unit = np.zeros(grid.shape)
-        unit[plate, 0] = 1.0 / (R * dz)  # the flux per unit plenum pressure, into the bottom cells
         bottom = np.zeros(grid.nx)
-        bottom[plate] = 1.0 / (R * dz)
+        bottom[plate] = 1.0 / (R * dz)  # the plate's flux per unit pressure, into the bottom cells
+        unit = np.zeros(grid.shape)
+        unit[:, 0] = bottom  # the right-hand side of a unit plenum pressure
         rhs_p, response = solve_pressure(k_u, eps_w * a_w, np.stack([-rhs, unit]), grid.dx, dz, bottom=bottom)
         # the plenum pressure that makes the plate's total flow its U0 times its width
         total = self.inflow_superficial[plate].sum()
