@@ -155,22 +155,27 @@ def test_minimum_fluidization_velocity_from_pressure_sweep():
     assert u_mf == pytest.approx(U_MF, rel=0.15)
 
 
-def test_single_particle_reaches_terminal_velocity():
-    """A 1 mm sphere released at rest in still, viscous gas (relaxation time 0.08 s) ends at u_t."""
+@pytest.mark.parametrize("ny", [1, 4])
+def test_single_particle_reaches_terminal_velocity(ny):
+    """A 1 mm sphere released at rest in still, viscous gas (relaxation time 0.08 s) ends at u_t, falling straight;
+    in the 2-D gas over a slab and in a 3-D gas (ny = 4) alike."""
     d, mu = 1.0e-3, 1.8e-3
+    ly = 0.012 if ny == 1 else 0.05
     case = case_from_dict({
         "name": "single",
-        "domain": {"lx": 0.05, "ly": 0.012, "lz": 1.0},
+        "domain": {"lx": 0.05, "ly": ly, "lz": 1.0},
         "particles": {"diameter": d, "density": RHO_P, "count": 1},
-        "gas": {"u0": 0.0, "nx": 4, "nz": 80, "density": RHO_F, "viscosity": mu, "side_walls": "free-slip"},
+        "gas": {"u0": 0.0, "nx": 4, "ny": ny, "nz": 80, "density": RHO_F, "viscosity": mu, "side_walls": "free-slip",
+                "front_back_walls": "free-slip"},
         "time": {"dt": 1.8e-5},
     })
-    bed = PackedBed(np.array([[0.025, 0.006, 0.95]]), np.array([d / 2]))
+    bed = PackedBed(np.array([[0.025, ly / 2, 0.95]]), np.array([d / 2]))
     sim = Simulation(scale(case), bed=bed)
     u_t = terminal_velocity("gidaspow", d, RHO_P, RHO_F, mu)
     while sim.dem.pos[0, 2] > 0.3:
         sim.advance()
     assert -sim.dem.vel[0, 2] == pytest.approx(u_t, rel=0.02)
+    assert np.abs(sim.dem.vel[0, :2]).max() < 1e-6 * u_t
 
 
 @pytest.mark.parametrize("method", ["fluid", "drag"])

@@ -73,7 +73,7 @@ def test_fixed_bed_reproduces_ergun():
     eps_u, eps_w = face_void_fraction(eps)
     beta = np.vectorize(beta_gidaspow)
     for _ in range(15):
-        s.step(1e-3, eps, beta(eps_u, np.abs(s.u), d, RHO, MU), None, beta(eps_w, np.abs(s.w), d, RHO, MU), None)
+        s.step(1e-3, eps, B=(beta(eps_u, np.abs(s.u), d, RHO, MU), beta(eps_w, np.abs(s.w), d, RHO, MU)))
     ergun = 150 * (1 - eps_bed) ** 2 * MU * u0 / (eps_bed**3 * d**2) + 1.75 * (1 - eps_bed) * RHO * u0**2 / (
         eps_bed**3 * d
     )
@@ -149,7 +149,7 @@ def test_a_plate_under_a_plenum_shares_the_flow_between_two_columns_as_their_res
         B_w = beta(eps_w, np.abs(s.w), d, RHO, MU)
         B_w[:, 0] *= 0.5  # on the bottom faces, the drag of the half cell above them per full cell volume
         w_old = s.w.copy()
-        assert s.step(1e-3, eps, B_u, None, B_w, None) < 1e-12
+        assert s.step(1e-3, eps, B=(B_u, B_w)) < 1e-12
         if np.abs(s.w - w_old).max() < 1e-10:
             break
     else:
@@ -188,7 +188,7 @@ def test_a_plate_keeps_continuity_and_its_total_flow_as_a_void_passes_over_it():
         eps_u, eps_w = face_void_fraction(eps_at(t))
         B_w = beta(eps_w, np.abs(s.w), d, RHO, MU)
         B_w[:, 0] *= 0.5  # the half cell's drag per full cell volume, as cloud in cell spreads it
-        assert s.step(dt, eps_at(t), beta(eps_u, np.abs(s.u), d, RHO, MU), None, B_w, None) < 1e-10
+        assert s.step(dt, eps_at(t), B=(beta(eps_u, np.abs(s.u), d, RHO, MU), B_w)) < 1e-10
         assert np.abs(discrete_continuity(s, eps_old, dt)).max() < 1e-8
         flow = eps_w[:, 0] * s.w[:, 0]
         assert flow.mean() == pytest.approx(u0, rel=1e-12)
@@ -215,7 +215,7 @@ def test_state_dict_roundtrip_and_divergence_error():
     bad = np.zeros((g.nx, g.nz + 1))
     bad[2, 3] = np.nan
     with pytest.raises(GasSolverDivergence, match="non-finite"):
-        s2.step(1e-3, np.ones(g.shape), S_w=bad)
+        s2.step(1e-3, np.ones(g.shape), S=(None, bad))
     for key in after:  # the failed step left the state alone
         assert np.array_equal(after[key], s2.state_dict()[key])
     with pytest.raises(ValueError):
@@ -232,7 +232,7 @@ def test_implicit_drag_target_sets_the_pressure_gradient():
     B_u = np.full((g.nx + 1, g.nz), b)
     B_w = np.full((g.nx, g.nz + 1), b)
     for _ in range(5):
-        s.step(1e-3, eps, B_u, None, B_w, b * v * np.ones_like(B_w))
+        s.step(1e-3, eps, B=(B_u, B_w), BV=(None, b * v * np.ones_like(B_w)))
     gx, gz = s.neg_grad_p_faces()
     assert np.allclose(s.u, 0.0, atol=1e-12) and np.allclose(s.w, 0.4, rtol=1e-12)
     assert np.allclose(gz, RHO * G + b * (0.4 - v) / 0.5, rtol=1e-9)

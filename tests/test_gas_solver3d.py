@@ -38,7 +38,7 @@ def test_one_cell_deep_slab_with_free_slip_front_and_back_is_the_2d_solver():
         eps = np.clip(eps0 + rng.normal(0, 0.02, eps0.shape), 0.4, 1.0)
         B_u, B_w = rng.uniform(0, 50, (nx + 1, nz)), rng.uniform(0, 50, (nx, nz + 1))
         BV_u, BV_w = rng.normal(0, 5, (nx + 1, nz)), rng.normal(0, 5, (nx, nz + 1))
-        s2.step(dt, eps, B_u=B_u, BV_u=BV_u, B_w=B_w, BV_w=BV_w)
+        s2.step(dt, eps, B=(B_u, B_w), BV=(BV_u, BV_w))
         s3.step(dt, eps[:, None, :], B=(B_u[:, None], None, B_w[:, None]), BV=(BV_u[:, None], None, BV_w[:, None]))
     assert np.abs(s3.u[:, 0] - s2.u).max() <= 1e-9 * np.abs(s2.u).max()
     assert np.abs(s3.w[:, 0] - s2.w).max() <= 1e-9 * np.abs(s2.w).max()

@@ -176,10 +176,15 @@ class Gas(_Table):
                     "inflow fixed on every cell, as a plate of infinite pressure drop gives")
     nx: int = Field(15, ge=1, le=2000, description="gas cells across the width")
     nz: int = Field(45, ge=2, le=4000, description="gas cells over the height")
+    ny: int = Field(1, ge=1, le=2000, description="gas cells across the depth: 1 = the gas in (x, z) over the slab, "
+                                                  "> 1 a 3-D gas (x, y, z)")
     drag: str = Field("gidaspow", description="gas-particle drag law, a name of fluidbed.gas.drag.DRAG_LAW_REGISTRY "
                                               "(fluidbed cases lists them)")
     side_walls: Literal["no-slip", "free-slip"] = "no-slip"
-    wall_friction: bool = Field(False, description="Hele-Shaw friction of the front/back walls, 12 mu u / ly^2")
+    wall_friction: bool = Field(False, description="Hele-Shaw friction of the front/back walls, 12 mu u / ly^2 "
+                                                   "(the 2-D gas's stand-in for them)")
+    front_back_walls: Literal["no-slip", "free-slip"] = Field(
+        "no-slip", description="the gas at the front/back walls (y = 0, ly) of a 3-D gas (ny > 1)")
     eps_min: float = Field(0.3, gt=0.0, lt=1.0, description="lower bound on the void fraction [-]")
     smoothing_length: float = Field(0.0, ge=0.0, le=1.0e3,
                                     description="void-fraction smoothing length L [m]: the cloud-in-cell void "
@@ -267,6 +272,24 @@ class Case(_Table):
         if self.gas.distributor_pressure_drop is not None and self.gas.u0 == 0.0:
             raise ValueError(f"gas.distributor_pressure_drop = {self.gas.distributor_pressure_drop} Pa needs "
                              f"gas.u0 > 0 (it is the plate's drop at u0; allowed with u0 = 0: none)")
+        return self
+
+    @model_validator(mode="after")
+    def _three_d_gas(self) -> "Case":
+        """The 3-D gas (gas.ny > 1) resolves the front/back walls and has the fixed inflow of the distributor."""
+        g = self.gas
+        if g.ny == 1 or not g.enabled:
+            return self
+        for key, value, bad, allowed in (
+                ("gas.wall_friction", g.wall_friction, g.wall_friction,
+                 "false (the 3-D gas resolves the front/back walls)"),
+                ("gas.distributor_pressure_drop", g.distributor_pressure_drop, g.distributor_pressure_drop is not None,
+                 "none (the plate is of the 2-D gas)"),
+                ("gas.smoothing_length", g.smoothing_length, g.smoothing_length > 0.0,
+                 "0 (the smoothing is of the 2-D gas)"),
+                ("device", self.device, self.device != "cpu", '"cpu" (the GPU maps onto the 2-D gas only)')):
+            if bad:
+                raise ValueError(f"{key} = {_value(value)} with gas.ny = {g.ny}: allowed with a 3-D gas: {allowed}")
         return self
 
     @model_validator(mode="after")

@@ -24,11 +24,10 @@ from .bed import HEIGHT_MODE_EXTRA, fill_count
 from .case import Case, CaseError
 from .dem.fill import LATTICE_JITTER, LATTICE_SPACING, lattice_columns, lattice_height
 from .device import make_device
-from .gas.grid import Grid2D
-from .gas.solver import GasSolver, GasSolverDivergence
+from .gas.solver import GasSolverDivergence
 from .io.checkpoint import CheckpointError
 from .io.frames import FrameReadError, FrameWriteError
-from .simulation import OVERLAP_LIMIT, SimulationUnstable
+from .simulation import OVERLAP_LIMIT, SimulationUnstable, gas_solver
 
 __all__ = ["preflight", "lattice_capacity", "machine_memory", "BYTES_PER_PARTICLE", "BASE_MEMORY",
            "BAD_INPUT_ERRORS", "RUN_ERRORS", "OVERLAP_ESTIMATE_LIMIT"]
@@ -188,9 +187,7 @@ def _check_coupling(scaled) -> None:
     n = gas.coupling_interval
     if not gas.enabled or n == 0:
         return
-    dom = scaled.case.domain
-    solver = GasSolver(Grid2D(gas.nx, gas.nz, dom.lx, dom.lz, dom.ly), scaled.gas_density, scaled.gas_viscosity,
-                       scaled.u0, jets=[(j.x_min, j.x_max, j.velocity) for j in gas.jets])
+    grid, solver = gas_solver(scaled)
     limit = solver.max_stable_dt(cfl=1.0)  # the gas alone: the particles only lower it
     if n * scaled.dt <= limit:
         return
@@ -198,7 +195,7 @@ def _check_coupling(scaled) -> None:
     allowed = "0, the gas step chosen from the CFL number" + (f", or 1 to {n_max}" if n_max >= 1 else "")
     raise CaseError(f"gas.coupling_interval = {n}: a gas step of {n} DEM steps of {scaled.dt:.4g} s, "
                     f"{n * scaled.dt:.4g} s, is above the gas stability limit {limit:.4g} s (CFL number 1 and the "
-                    f"viscous limit on the {gas.nx} x {gas.nz} grid at K = {scaled.K:g}, without particles, "
+                    f"viscous limit on the {' x '.join(map(str, grid.shape))} grid at K = {scaled.K:g}, without particles, "
                     f"which lower it) (allowed: {allowed})")
 
 

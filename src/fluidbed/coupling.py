@@ -30,16 +30,12 @@ import numpy as np
 
 from .dem.system import DEMSystem
 from .gas.drag import drag_law_code
-from .gas.grid import Grid2D, interpolate_on_grid, sum_to_nearest
+from .gas.grid import Grid2D, Grid3D, interpolate_on_grid, sum_to_nearest
+from .gas.mapping import grid_mapping
 from .gas.particle_forces import apply_gas_forces, particle_drag_coefficients
 from .gas.solver import GasSolver, face_void_fraction
-from .gas.void_fraction import (
-    CellSmoother,
-    interpolate_cells_to_particles,
-    interpolate_faces_to_particles,
-    spread_particles_to_faces,
-    void_fraction,
-)
+from .gas.solver3d import GasSolver3D
+from .gas.void_fraction import CellSmoother
 
 GAS_CFL = 0.5
 """Fraction of the explicit gas step's monotonicity bound that a gas step takes (see GasSolver.max_stable_dt)."""
@@ -49,13 +45,15 @@ __all__ = ["GasCoupling", "GAS_CFL", "CpuParticles"]
 
 class CpuParticles:
     """The particle side of the coupling on the CPU: per-particle arrays attached to the DEM system
-    (permuted with it at each rebuild) and the grid mappings of :mod:`fluidbed.gas.void_fraction`.
+    (permuted with it at each rebuild) and the grid mappings of :mod:`fluidbed.gas.mapping` (the 2-D or
+    the 3-D grid's).
 
     :class:`fluidbed.cuda.coupling.CudaParticles` is the same interface on the GPU. Per-particle
-    arrays are whatever the backend holds (NumPy here); grid fields are always NumPy.
+    arrays are whatever the backend holds (NumPy here); grid fields are always NumPy. A face field is a
+    tuple of face arrays, one per velocity component the gas solves (``grid.axes``).
     """
 
-    def __init__(self, dem: DEMSystem, grid: Grid2D):
+    def __init__(self, dem: DEMSystem, grid: Grid2D | Grid3D):
         self.dem = dem
         self.grid = grid
 
@@ -64,16 +62,15 @@ class CpuParticles:
         return self.dem.attach(name, np.zeros(shape))
 
     def void_fraction(self, eps_min: float) -> np.ndarray:
-        return void_fraction(self.dem.pos, self.dem.radius, self.grid, eps_min)
+        return grid_mapping(self.grid).void_fraction(self.dem.pos, self.dem.radius, eps_min)
 
     def cells_to_particles(self, field: np.ndarray, out) -> None:
-        """out (N,) = the cell-centred field at the particles (bilinear)."""
-        out[:] = interpolate_cells_to_particles(field, self.dem.pos, self.grid)
+        """out (N,) = the cell-centred field at the particles (bi- or trilinear)."""
+        out[:] = grid_mapping(self.grid).cells_to_particles(field, self.dem.pos)
 
-    def faces_to_particles(self, u: np.ndarray, w: np.ndarray, out, scale_by_volume: bool = False,
-                           divide_by=None) -> None:
-        """out (N, 2) = the face fields at the particles, times V_p if ``scale_by_volume``, / ``divide_by``."""
-        out[:] = interpolate_faces_to_particles(u, w, self.dem.pos, self.grid)
+    def faces_to_particles(self, faces, out, scale_by_volume: bool = False, divide_by=None) -> None:
+        """out (N, components) = the face field at the particles, times V_p if ``scale_by_volume``, / ``divide_by``."""
+        out[:] = grid_mapping(self.grid).faces_to_particles(faces, self.dem.pos)
         if scale_by_volume:
             out *= (4.0 / 3.0 * np.pi * self.dem.radius**3)[:, None]
         if divide_by is not None:
@@ -83,16 +80,16 @@ class CpuParticles:
         particle_drag_coefficients(law, eps_p, u_p, self.dem.vel, self.dem.radius, factor, rho_f, mu, out)
 
     def spread_drag(self, coef):
-        """(B_u, B_w, (B v)_u, (B v)_w): sum of w c and w c v over the particles onto the faces [kg/s, N]."""
-        dem, grid = self.dem, self.grid
-        b_u, b_w = spread_particles_to_faces(coef, coef, dem.pos, grid)
-        bv_u, bv_w = spread_particles_to_faces(coef * dem.vel[:, 0], coef * dem.vel[:, 2], dem.pos, grid)
-        return b_u, b_w, bv_u, bv_w
+        """(B, BV): sums of w c and of w c v over the particles onto the faces of each component [kg/s, N]."""
+        dem, mapping = self.dem, grid_mapping(self.grid)
+        axes = self.grid.axes
+        return (mapping.particles_to_faces([coef] * len(axes), dem.pos),
+                mapping.particles_to_faces([coef * dem.vel[:, a] for a in axes], dem.pos))
 
     def spread_impulse(self, impulse):
-        """(x on the x-faces, z on the z-faces) of the per-particle impulse [N s], and its total (3,)."""
-        got_u, got_w = spread_particles_to_faces(impulse[:, 0], impulse[:, 2], self.dem.pos, self.grid)
-        return got_u, got_w, impulse.sum(axis=0)
+        """The per-particle impulse [N s] on the faces of each component, and its total (3,)."""
+        got = grid_mapping(self.grid).particles_to_faces([impulse[:, a] for a in self.grid.axes], self.dem.pos)
+        return got, impulse.sum(axis=0)
 
     def zero(self, array) -> None:
         array[:] = 0.0
@@ -113,17 +110,24 @@ class CpuParticles:
 class GasCoupling:
     """The gas phase of a run and its two-way coupling with a :class:`DEMSystem`.
 
-    Parameters: the DEM system, the gas grid, the gas solver, the drag law name, the
+    Parameters: the DEM system, the gas grid (a :class:`Grid2D` over a slab or a :class:`Grid3D`), the
+    gas solver of that grid (:class:`GasSolver`, :class:`GasSolver3D`), the drag law name, the
     diameter ratio d_drag/d, the void-fraction floor, the number of DEM steps per gas
     step (0: from the gas step's stability bound at ``GAS_CFL``, at most ``max_substeps``),
-    the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is), and the particle
-    side of the coupling (the device's, :meth:`fluidbed.device.Device.particles`; default
+    the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is; 2-D only), and the
+    particle side of the coupling (the device's, :meth:`fluidbed.device.Device.particles`; default
     :class:`CpuParticles`).
+
+    Face quantities (the drag momentum booked, pending, per face) are tuples with one array per
+    velocity component the gas solves, in the order of ``grid.axes``; the cumulative balances are
+    vectors of those components.
     """
 
-    def __init__(self, dem: DEMSystem, grid: Grid2D, solver: GasSolver, drag: str,
+    def __init__(self, dem: DEMSystem, grid: Grid2D | Grid3D, solver: GasSolver | GasSolver3D, drag: str,
                  drag_diameter_factor: float, eps_min: float, coupling_interval: int = 0,
                  max_substeps: int = 100, smoothing_length: float = 0.0, particles=None):
+        if smoothing_length > 0.0 and isinstance(grid, Grid3D):
+            raise ValueError("the void-fraction smoothing (smoothing_length > 0) is of the 2-D grid only")
         self.dem = dem
         self.grid = grid
         self.solver = solver
@@ -135,30 +139,27 @@ class GasCoupling:
         self.smoothing_length = float(smoothing_length)
         self._smoother = None
         n = dem.n
+        m = len(grid.axes)
         self.particles = CpuParticles(dem, grid) if particles is None else particles
         self.coef = self.particles.array("drag_coefficient", (n,))
         self.eps_p = self.particles.array("void_fraction", (n,))
-        self.u_p = self.particles.array("gas_velocity", (n, 2))
-        self.pressure_force = self.particles.array("pressure_force", (n, 2))
+        self.u_p = self.particles.array("gas_velocity", (n, m))
+        self.pressure_force = self.particles.array("pressure_force", (n, m))
         self.impulse = self.particles.array("drag_impulse", (n, 3))
-        shape_u, shape_w = (grid.nx + 1, grid.nz), (grid.nx, grid.nz + 1)
-        self.correction_u = np.zeros(shape_u)  # pending drag momentum for the gas [N s] per face
-        self.correction_w = np.zeros(shape_w)
+        self.correction = _zero_faces(grid)  # pending drag momentum for the gas [N s] per face
         self.steps_left = 0  # DEM steps left of the gas step in progress
-        self.booked_u = np.zeros(shape_u)  # drag momentum the gas took in the gas step in progress [N s]
-        self.booked_w = np.zeros(shape_w)
+        self.booked = _zero_faces(grid)  # drag momentum the gas took in the gas step in progress [N s]
         self.exchanged_particles = np.zeros(3)  # cumulative drag impulse on the particles [N s] (x, y, z)
-        self.exchanged_gas = np.zeros(2)  # cumulative drag momentum given to the gas [N s] (x, z)
-        self.exchanged_boundaries = np.zeros(2)  # taken by the fixed-velocity faces [N s] (x, z)
-        self.y_drag_impulse = 0.0
+        self.exchanged_gas = np.zeros(m)  # cumulative drag momentum given to the gas [N s] (grid.axes)
+        self.exchanged_boundaries = np.zeros(m)  # taken by the fixed-velocity faces [N s] (grid.axes)
         self.solver.eps = self.void_fraction()
         self.timing = {"coupling": 0.0, "gas": 0.0, "dem": 0.0}  # wall-clock seconds spent in each part
-        # faces the gas solver integrates: interior x-faces, z-faces above the distributor
-        self.solved_u, self.solved_w = _solved_faces(grid)
+        # faces the gas solver integrates: interior faces of each axis, z-faces above the distributor
+        self.solved = _solved_faces(grid)
         self._step_grid = None  # the grid of the gas step in progress, when a branch changed the grid in it
 
     def void_fraction(self) -> np.ndarray:
-        """The gas's void fraction of the particles as they are now, (nx, nz) [-]: cloud in cell, smoothed
+        """The gas's void fraction of the particles as they are now, on the cells [-]: cloud in cell, smoothed
         over ``smoothing_length`` when it is > 0 (the smoothing keeps the solids volume; the floor
         ``eps_min`` comes after it)."""
         if self.smoothing_length == 0.0:
@@ -216,27 +217,21 @@ class GasCoupling:
         self._gas_velocity_at_particles(self.u_p)
         particles.drag_coefficients(self.law, self.eps_p, self.u_p, self.drag_diameter_factor, solver.rho_f,
                                     solver.mu, self.coef)
-        b_u, b_w, bv_u, bv_w = particles.spread_drag(self.coef)
-        b_u /= volume
-        b_w /= volume
-        bv_u /= volume
-        bv_w /= volume
-        s_u = self.correction_u / (volume * dt_gas)
-        s_w = self.correction_w / (volume * dt_gas)
+        b, bv = particles.spread_drag(self.coef)
+        b = tuple(f / volume for f in b)
+        bv = tuple(f / volume for f in bv)
+        source = tuple(f / (volume * dt_gas) for f in self.correction)
         clock = self._tick("coupling", clock)
-        solver.step(dt_gas, eps, b_u, bv_u, b_w, bv_w, s_u, s_w)
+        solver.step(dt_gas, eps, B=b, BV=bv, S=source)
         clock = self._tick("gas", clock)
         # what the gas took from the drag this step [N s per face], on the faces it solves
-        solved_u, solved_w = self.solved_u, self.solved_w
-        self.booked_u = np.where(solved_u, (bv_u - b_u * solver.u) * volume * dt_gas, 0.0)
-        self.booked_w = np.where(solved_w, (bv_w - b_w * solver.w) * volume * dt_gas, 0.0)
-        applied_u = self.booked_u + np.where(solved_u, self.correction_u, 0.0)
-        applied_w = self.booked_w + np.where(solved_w, self.correction_w, 0.0)
-        self.exchanged_gas += [applied_u.sum(), applied_w.sum()]
+        self.booked = tuple(np.where(solved, (bv_c - b_c * q) * volume * dt_gas, 0.0)
+                            for solved, b_c, bv_c, q in zip(self.solved, b, bv, solver.velocities))
+        self.exchanged_gas += [(booked + np.where(solved, correction, 0.0)).sum()
+                               for booked, solved, correction in zip(self.booked, self.solved, self.correction)]
 
         self._gas_velocity_at_particles(self.u_p)  # solver.eps is now eps, particles unmoved
-        gx, gz = solver.neg_grad_p_faces()
-        particles.faces_to_particles(gx, gz, self.pressure_force, scale_by_volume=True)
+        particles.faces_to_particles(solver.neg_grad_p_faces(), self.pressure_force, scale_by_volume=True)
         particles.zero(self.impulse)
         self.steps_left = n_sub
         return self._tick("coupling", clock)
@@ -247,21 +242,20 @@ class GasCoupling:
         grid, step_grid = self.grid, self._step_grid or self.grid
         self.particles.grid = step_grid
         try:
-            got_u, got_w, total = self.particles.spread_impulse(self.impulse)
+            got, total = self.particles.spread_impulse(self.impulse)
         finally:
             self.particles.grid = grid
         self.exchanged_particles += total
         # the gas must lose what the particles gained: the residual goes into the next step.
-        # On the faces of fixed velocity (side walls, distributor) the boundary supplies it.
-        solved_u, solved_w = _solved_faces(step_grid)
-        correction_u = np.where(solved_u, -got_u - self.booked_u, 0.0)
-        correction_w = np.where(solved_w, -got_w - self.booked_w, 0.0)
-        self.exchanged_boundaries -= [got_u[~solved_u].sum(), got_w[~solved_w].sum()]
+        # On the faces of fixed velocity (walls, distributor) the boundary supplies it.
+        solved = _solved_faces(step_grid)
+        correction = tuple(np.where(s, -g - b, 0.0) for s, g, b in zip(solved, got, self.booked))
+        self.exchanged_boundaries -= [g[~s].sum() for s, g in zip(solved, got)]
         if self._step_grid is not None:
-            correction_u, correction_w = _remap_faces(correction_u, correction_w, step_grid, grid)
+            correction = _remap_faces(correction, step_grid, grid)
             self._step_grid = None
-            self.booked_u, self.booked_w = np.zeros_like(correction_u), np.zeros_like(correction_w)
-        self.correction_u, self.correction_w = correction_u, correction_w
+            self.booked = _zero_faces(grid)
+        self.correction = correction
         self._tick("coupling", clock)
 
     def _tick(self, part: str, since: float) -> float:
@@ -270,8 +264,8 @@ class GasCoupling:
         return now
 
     def _gas_velocity_at_particles(self, out) -> None:
-        """Interstitial gas velocity (x, z) at the particles [m/s] into ``out``: the superficial velocity
-        eps_f u interpolated from the faces, divided by the particle's void fraction.
+        """Interstitial gas velocity (the solved components) at the particles [m/s] into ``out``: the
+        superficial velocity eps_f u interpolated from the faces, divided by the particle's void fraction.
 
         The superficial velocity is continuous where eps jumps (at the bed surface and bubble
         edges continuity keeps eps u smooth while u = U/eps jumps), so this gives the top layer
@@ -279,62 +273,71 @@ class GasCoupling:
         freeboard's.
         """
         solver = self.solver
-        eps_u, eps_w = face_void_fraction(solver.eps)
-        self.particles.faces_to_particles(eps_u * solver.u, eps_w * solver.w, out, divide_by=self.eps_p)
+        superficial = tuple(e * q for e, q in zip(solver.face_void_fractions(), solver.velocities))
+        self.particles.faces_to_particles(superficial, out, divide_by=self.eps_p)
 
     def _external(self, dem: DEMSystem) -> None:
         self.particles.gas_forces(self.coef, self.u_p, self.pressure_force, self.impulse)
 
     def momentum_balance(self) -> dict[str, np.ndarray]:
-        """Cumulative drag momentum (x, z) [N s]: on the particles, to the gas, pending for the gas, and
-        taken by the fixed-velocity boundary faces. The four sum to zero to round-off.
+        """Cumulative drag momentum of each solved component ((x, z) in 2-D, (x, y, z) in 3-D) [N s]: on
+        the particles, to the gas, pending for the gas, and taken by the fixed-velocity boundary faces.
+        The four sum to zero to round-off.
 
         Inside a gas step the particles' impulse so far counts as theirs, and what the gas booked for
         the whole step less that impulse is pending."""
-        particles = self.exchanged_particles[[0, 2]].copy()
+        axes = list(self.grid.axes)
+        particles = self.exchanged_particles[axes].copy()
         if self.in_gas_step:
-            partial = self.particles.to_host(self.impulse).sum(axis=0)[[0, 2]]
+            partial = self.particles.to_host(self.impulse).sum(axis=0)[axes]
             particles += partial
-            pending = -np.array([self.booked_u.sum(), self.booked_w.sum()]) - partial
+            pending = -np.array([b.sum() for b in self.booked]) - partial
         else:
-            pending = np.array([self.correction_u.sum(), self.correction_w.sum()])
+            pending = np.array([c.sum() for c in self.correction])
         return {"particles": particles, "gas": self.exchanged_gas.copy(), "pending": pending,
                 "boundaries": self.exchanged_boundaries.copy()}
 
     _IN_STEP = ("coef", "u_p", "pressure_force", "impulse")
-    """Per-particle arrays a gas step in progress needs (with ``booked_u``, ``booked_w``)."""
+    """Per-particle arrays a gas step in progress needs (with the booked momentum)."""
 
     def state_dict(self) -> dict:
-        state = {"correction_u": self.correction_u.copy(), "correction_w": self.correction_w.copy(),
+        names = self.grid.velocity_names
+        state = {**{f"correction_{c}": a.copy() for c, a in zip(names, self.correction)},
                  "exchanged_particles": self.exchanged_particles.copy(),
                  "exchanged_gas": self.exchanged_gas.copy(), "exchanged_boundaries": self.exchanged_boundaries.copy(),
                  "steps_left": self.steps_left,
                  **{f"gas_{k}": v for k, v in self.solver.state_dict().items()}}
         if self.in_gas_step:
-            state.update(booked_u=self.booked_u.copy(), booked_w=self.booked_w.copy(),
-                         **{k: self.particles.to_host(getattr(self, k)) for k in self._IN_STEP})
+            state.update({f"booked_{c}": a.copy() for c, a in zip(names, self.booked)})
+            state.update({k: self.particles.to_host(getattr(self, k)) for k in self._IN_STEP})
         return state
 
     def load_state_dict(self, state: dict, regrid: bool = False) -> None:
         """Restore a :meth:`state_dict`. ``regrid``: a state of another grid over the same domain is moved
         onto this one (:func:`regrid_gas_state`; the pending drag momentum goes to the nearest solved face,
-        so the momentum balance still closes); the particles must be loaded first."""
+        so the momentum balance still closes; 2-D grids only); the particles must be loaded first."""
+        names = self.grid.velocity_names
+        if ("correction_v" in state) != (len(names) == 3):
+            raise ValueError(f"the state is not of a {'3-D' if len(names) == 3 else '2-D'} gas")
         gas = {k[4:]: v for k, v in state.items() if k.startswith("gas_")}
-        correction_u, correction_w = np.array(state["correction_u"]), np.array(state["correction_w"])
+        correction = tuple(np.array(state[f"correction_{c}"]) for c in names)
         old_shape = np.shape(gas["p"])
         self.steps_left = int(state.get("steps_left", 0))
         self._step_grid = None
         if regrid and old_shape != self.grid.shape:
+            if isinstance(self.grid, Grid3D):
+                raise ValueError(f"the state's gas grid is {old_shape}, this run's {self.grid.shape}: a branch onto "
+                                 "another gas grid is of 2-D runs only")
             new = self.grid
             old = Grid2D(old_shape[0], old_shape[1], new.lx, new.lz, new.depth)
             gas = regrid_gas_state(gas, old, new, self.void_fraction())
             if not self.in_gas_step:  # (a step in progress ends on the old grid; its correction moves then)
-                correction_u, correction_w = _remap_faces(correction_u, correction_w, old, new)
-        self.correction_u, self.correction_w = correction_u, correction_w
+                correction = _remap_faces(correction, old, new)
+        self.correction = correction
         if self.in_gas_step:
-            self.booked_u, self.booked_w = np.array(state["booked_u"]), np.array(state["booked_w"])
-            nx, nz1 = self.booked_w.shape
-            if (nx, nz1 - 1) != self.grid.shape:  # begun on the grid of the branch's source
+            self.booked = tuple(np.array(state[f"booked_{c}"]) for c in names)
+            if self.booked[-1].shape != self.grid.face_shapes[-1]:  # begun on the grid of the branch's source
+                nx, nz1 = self.booked[-1].shape
                 if not regrid:
                     raise ValueError(f"the state's gas step in progress is of a {nx} x {nz1 - 1} grid")
                 self._step_grid = Grid2D(nx, nz1 - 1, self.grid.lx, self.grid.lz, self.grid.depth)
@@ -346,17 +349,26 @@ class GasCoupling:
         self.solver.load_state_dict(gas)
 
 
-def _solved_faces(grid: Grid2D) -> tuple[np.ndarray, np.ndarray]:
-    """Masks of the faces the gas solver integrates: interior x-faces, z-faces above the distributor."""
-    solved_u = np.zeros((grid.nx + 1, grid.nz), dtype=bool)
-    solved_u[1:-1] = True
-    solved_w = np.zeros((grid.nx, grid.nz + 1), dtype=bool)
-    solved_w[:, 1:] = True
-    return solved_u, solved_w
+def _zero_faces(grid: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
+    return tuple(np.zeros(shape) for shape in grid.face_shapes)
 
 
-def _remap_faces(on_u: np.ndarray, on_w: np.ndarray, old: Grid2D, new: Grid2D) -> tuple[np.ndarray, np.ndarray]:
+def _solved_faces(grid: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
+    """Masks of the faces the gas solver integrates: the interior faces of each horizontal axis, the z-faces
+    above the distributor (the outlet's included)."""
+    masks = []
+    for c, shape in zip(grid.axes, grid.face_shapes):
+        mask = np.zeros(shape, dtype=bool)
+        index = [slice(None)] * len(shape)
+        index[-1 if c == 2 else c] = slice(1, None) if c == 2 else slice(1, -1)
+        mask[tuple(index)] = True
+        masks.append(mask)
+    return tuple(masks)
+
+
+def _remap_faces(on_faces: tuple[np.ndarray, np.ndarray], old: Grid2D, new: Grid2D) -> tuple[np.ndarray, np.ndarray]:
     """Momentum per face [N s] of grid ``old`` summed onto the nearest solved face of grid ``new`` (totals kept)."""
+    on_u, on_w = on_faces
     return (sum_to_nearest(on_u, old.x_faces, old.z_centres, new.x_faces, new.z_centres, (1, new.nx - 1),
                            (0, new.nz - 1)),
             sum_to_nearest(on_w, old.x_centres, old.z_faces, new.x_centres, new.z_faces, (0, new.nx - 1),

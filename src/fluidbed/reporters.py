@@ -114,9 +114,10 @@ class FrameReporter:
         if force or sim.time >= self.next_gas - 1e-12:
             if sim.gas is not None:
                 g = sim.gas
-                k = self._append("gas", time=sim.time, eps=g.eps, p=g.p, u=g.u, w=g.w)
+                k = self._append("gas", time=sim.time, eps=g.eps, p=g.p, **dict(zip(sim.grid.velocity_names,
+                                                                                     g.velocities)))
                 if self.vtk is not None:
-                    self.vtk.write_gas(k, sim.time, sim.grid, g.eps, g.p, g.u, g.w)
+                    self.vtk.write_gas(k, sim.time, sim.grid, g.eps, g.p, g.velocities)
             self.next_gas = (math.floor(sim.time / self.frame_interval + 1e-9) + 1) * self.frame_interval
         if force or sim.time >= self.next_particles - 1e-12:
             pos, vel = sim.particles_by_id()

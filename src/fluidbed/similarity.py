@@ -196,7 +196,7 @@ def scale(case: Case, K: float | None = None, method: str | None = None, count_m
     if count_mode not in _COUNT_MODES:
         raise ValueError(f"similarity: count_mode {count_mode!r} is not allowed (allowed: {', '.join(_COUNT_MODES)})")
 
-    particles, gas, contact = case.particles, case.gas, case.contact
+    particles, gas = case.particles, case.gas
     d_o = particles.diameter
     d_l = K * d_o
     largest = d_l * (1.0 + particles.diameter_spread)

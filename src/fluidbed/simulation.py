@@ -5,7 +5,7 @@ never change it: frames, checkpoints, progress.
 
 The exact state (:meth:`Simulation.state_dict`) is every DEM array in its current row order
 (positions, velocities, spins, forces, the pair list with its tangential-spring history, the
-wall-contact history, the particle ids), the gas fields (u, w, p, eps), the coupling's pending
+wall-contact history, the particle ids), the gas fields (u, w or u, v, w; p, eps), the coupling's pending
 momentum correction and its cumulative balances, the simulated time and the step counters. The
 run draws no random numbers: the only random generator is the seeded bed filling, whose result
 is in the state, so no generator state is needed. A run resumed from a checkpoint is therefore
@@ -28,11 +28,12 @@ from threadpoolctl import threadpool_limits
 from .bed import PackedBed, create_bed
 from .coupling import GasCoupling
 from .device import make_device
-from .gas.grid import Grid2D
+from .gas.grid import Grid2D, Grid3D
 from .gas.solver import GasSolver, GasSolverDivergence
+from .gas.solver3d import GasSolver3D
 from .similarity import ScaledCase, contact_parameters
 
-__all__ = ["Simulation", "SimulationUnstable", "OVERLAP_LIMIT", "CHECKPOINT_FORMAT"]
+__all__ = ["Simulation", "SimulationUnstable", "gas_solver", "OVERLAP_LIMIT", "CHECKPOINT_FORMAT"]
 
 OVERLAP_LIMIT = 0.3
 """A contact overlapping by more than this fraction of the smaller diameter stops the run as unstable."""
@@ -46,6 +47,22 @@ DEM_CHUNK = 20
 
 class SimulationUnstable(RuntimeError):
     """The run went unstable; the message says what and where."""
+
+
+def gas_solver(scaled: ScaledCase) -> tuple[Grid2D, GasSolver] | tuple[Grid3D, GasSolver3D]:
+    """The gas grid and solver of a scaled case: the 2-D gas over the slab (``gas.ny`` = 1) or the 3-D gas."""
+    case = scaled.case
+    gas, dom = case.gas, case.domain
+    jets = [(j.x_min, j.x_max, j.velocity) for j in gas.jets]
+    side_walls = gas.side_walls.replace("-", "_")
+    if gas.ny > 1:
+        grid = Grid3D(gas.nx, gas.ny, gas.nz, dom.lx, dom.ly, dom.lz)
+        return grid, GasSolver3D(grid, scaled.gas_density, scaled.gas_viscosity, scaled.u0, jets=jets,
+                                 side_walls=side_walls, front_back_walls=gas.front_back_walls.replace("-", "_"))
+    grid = Grid2D(gas.nx, gas.nz, dom.lx, dom.lz, dom.ly)
+    resistance = None if gas.distributor_pressure_drop is None else gas.distributor_pressure_drop / scaled.u0
+    return grid, GasSolver(grid, scaled.gas_density, scaled.gas_viscosity, scaled.u0, jets=jets,
+                           distributor_resistance=resistance, side_walls=side_walls, wall_friction=gas.wall_friction)
 
 
 class Simulation:
@@ -66,13 +83,7 @@ class Simulation:
         self.grid = None
         self.coupling = None
         if case.gas.enabled:
-            self.grid = Grid2D(case.gas.nx, case.gas.nz, case.domain.lx, case.domain.lz, case.domain.ly)
-            solver = GasSolver(self.grid, scaled.gas_density, scaled.gas_viscosity, scaled.u0,
-                               jets=[(j.x_min, j.x_max, j.velocity) for j in case.gas.jets],
-                               distributor_resistance=(None if case.gas.distributor_pressure_drop is None
-                                                       else case.gas.distributor_pressure_drop / scaled.u0),
-                               side_walls=case.gas.side_walls.replace("-", "_"),
-                               wall_friction=case.gas.wall_friction)
+            self.grid, solver = gas_solver(scaled)
             self.coupling = GasCoupling(self.dem, self.grid, solver, case.gas.drag,
                                         scaled.drag_diameter / scaled.diameter, case.gas.eps_min,
                                         case.gas.coupling_interval, smoothing_length=case.gas.smoothing_length,
@@ -93,7 +104,7 @@ class Simulation:
         return self.coupling is not None and self.coupling.in_gas_step
 
     @property
-    def gas(self) -> GasSolver | None:
+    def gas(self) -> GasSolver | GasSolver3D | None:
         return None if self.coupling is None else self.coupling.solver
 
     def pressure_drop(self) -> float:
@@ -176,12 +187,13 @@ class Simulation:
             raise SimulationUnstable(
                 f"t = {self.time:.6g} s: particle {dem.ids[i]} left the domain at {np.round(dem.pos[i], 6).tolist()} m")
         if self.gas is not None:
-            for name in ("u", "w", "p", "eps"):
+            for name in (*self.grid.velocity_names, "p", "eps"):
                 a = getattr(self.gas, name)
                 if not np.all(np.isfinite(a)):
                     cell = np.unravel_index(int(np.argmin(np.isfinite(a))), a.shape)
+                    index = "(i, j, k)" if a.ndim == 3 else "(i, k)"
                     raise SimulationUnstable(f"t = {self.time:.6g} s: the gas {name} is not finite at cell "
-                                             f"(i, k) = {tuple(int(c) for c in cell)}")
+                                             f"{index} = {tuple(int(c) for c in cell)}")
         if overlap and dem.n > 1:
             if dem.max_overlap() > OVERLAP_LIMIT:
                 i, j, frac = dem.worst_overlap()

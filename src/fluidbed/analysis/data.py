@@ -5,7 +5,8 @@ Layout (written by :mod:`fluidbed.io`; SI units)::
     /                       attrs: case_json (JSON of the resolved case), scaled_json (the scaled numbers)
     /grid/x_centres (nx)    attrs: dx, dz, depth, lx, lz
     /grid/z_centres (nz)
-    /gas/time (nt), /gas/eps (nt, nx, nz), /gas/p (nt, nx, nz)
+    /gas/time (nt), /gas/eps (nt, nx, nz), /gas/p (nt, nx, nz)   (of a 3-D gas (nt, nx, ny, nz): the
+                            analysis reads its vertical slice at mid-depth, j = ny // 2)
     /particles/time (nf), /particles/pos (nf, N, 3), /particles/vel (nf, N, 3),
     /particles/diameter (N), /particles/id (N)
     /bed/time (nb), /bed/pressure_drop (nb) [Pa], /bed/height (nb) [m], /bed/distributor_load (nb) [Pa]
@@ -119,6 +120,16 @@ def _read(group, name, sel=None, rows=None):
     return np.asarray(data)
 
 
+def _gas_rows(ds, rows):
+    """Rows ``rows`` (a slice or increasing indices) of a gas series: of a 3-D gas (nt, nx, ny, nz) its
+    vertical slice at mid-depth, j = ny // 2 (:data:`SLICE_NOTE`)."""
+    return np.asarray(ds[rows] if ds.ndim != 4 else ds[rows, :, ds.shape[2] // 2, :])
+
+
+SLICE_NOTE = ("a 3-D gas: the gas fields here are its vertical slice at mid-depth (cells j = ny // 2, "
+              "one cell thick), on which the 2-D analysis works")
+
+
 def _unreadable(run_dir, exc: Exception) -> FrameReadError:
     why = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc  # a KeyError's str() adds quotes
     return FrameReadError(f"{FRAMES_FILE} in {Path(run_dir)} is not readable ({why})")
@@ -200,8 +211,10 @@ def _load(path: Path, run: RunData, gas, particles, particle_frames, gas_frames)
             sel, rows = gas_frames, series_rows(gg)
             run.gas_time = _read(gg, "time", sel, rows)
             if gas:
-                run.eps = _read(gg, "eps", sel, rows)
-                run.p = _read(gg, "p", sel, rows)
+                chosen = slice(rows) if sel is None else sel
+                run.eps, run.p = (_gas_rows(gg[name], chosen) if name in gg else None for name in ("eps", "p"))
+                if "eps" in gg and gg["eps"].ndim == 4:
+                    run.notes.append(SLICE_NOTE)
 
         pg = f.get("particles")
         if pg is not None:
@@ -234,7 +247,8 @@ def iter_gas_frames(run_dir: str | Path, names=("eps",), chunk: int = 128, start
     """Yield ``(n, t_n, {name: field_n})`` for gas frames ``start`` <= n < ``stop`` (default: all there are),
     reading ``chunk`` frames at a time.
 
-    Keeps memory bounded for long runs; ``names`` are datasets under ``/gas`` (eps, p).
+    Keeps memory bounded for long runs; ``names`` are datasets under ``/gas`` (eps, p); of a 3-D gas, their
+    vertical slice at mid-depth (as :func:`load_run`).
     """
     try:
         yield from _gas_frames(run_dir, names, chunk, start, stop)
@@ -251,7 +265,7 @@ def _gas_frames(run_dir, names, chunk, start, stop):
         names = [nm for nm in names if nm in g]
         for a in range(start, t.size, chunk):
             b = min(t.size, a + chunk)
-            block = {nm: np.asarray(g[nm][a:b]) for nm in names}
+            block = {nm: _gas_rows(g[nm], slice(a, b)) for nm in names}
             for n in range(a, b):
                 yield n, float(t[n]), {nm: block[nm][n - a] for nm in names}
 

@@ -99,6 +99,9 @@ class CudaParticles:
     """Per-particle coupling arrays and grid mappings on the GPU, for a :class:`CudaDEMSystem`."""
 
     def __init__(self, dem: CudaDEMSystem, grid: Grid2D):
+        if not isinstance(grid, Grid2D):
+            raise ValueError("the GPU's particle side maps onto the 2-D gas grid only (gas.ny = 1): run a 3-D gas "
+                             "with device = \"cpu\"")
         self.dem = dem
         self.grid = grid
         self._volume = cuda.device_array((dem.n, 1))
@@ -133,7 +136,8 @@ class CudaParticles:
     def cells_to_particles(self, field: np.ndarray, out) -> None:
         self._gather(field, _CELLS, out.reshape(out.shape[0], 1), 0)
 
-    def faces_to_particles(self, u, w, out, scale_by_volume: bool = False, divide_by=None) -> None:
+    def faces_to_particles(self, faces, out, scale_by_volume: bool = False, divide_by=None) -> None:
+        u, w = faces
         self._gather(u, _U_FACES, out, 0, scale_by_volume, divide_by)
         self._gather(w, _W_FACES, out, 1, scale_by_volume, divide_by)
 
@@ -146,8 +150,8 @@ class CudaParticles:
         shape_u, shape_w = self._faces()
         c = coef.reshape(coef.shape[0], 1)
         vel = self.dem.device_array("vel")
-        return (self._scatter(c, 0, shape_u, _U_FACES), self._scatter(c, 0, shape_w, _W_FACES),
-                self._scatter(c, 0, shape_u, _U_FACES, vel, 0), self._scatter(c, 0, shape_w, _W_FACES, vel, 2))
+        return ((self._scatter(c, 0, shape_u, _U_FACES), self._scatter(c, 0, shape_w, _W_FACES)),
+                (self._scatter(c, 0, shape_u, _U_FACES, vel, 0), self._scatter(c, 0, shape_w, _W_FACES, vel, 2)))
 
     def spread_impulse(self, impulse):
         shape_u, shape_w = self._faces()
@@ -155,7 +159,7 @@ class CudaParticles:
         got_w = self._scatter(impulse, 2, shape_w, _W_FACES)
         total = cuda.to_device(np.zeros(impulse.shape[1]))
         launch(_k_column_sums, self.dem.n, impulse, total)
-        return got_u, got_w, total.copy_to_host()
+        return (got_u, got_w), total.copy_to_host()
 
     def zero(self, array) -> None:
         array.copy_to_device(np.zeros(array.shape))

@@ -42,10 +42,20 @@ class Grid2D:
                 f"grid lengths must be positive, got lx={self.lx}, lz={self.lz}, depth={self.depth}"
             )
 
+    axes = (0, 2)
+    """The particle axes of the velocity components the gas solves: x and z."""
+    velocity_names = ("u", "w")
+    """The names of those components (and of their face arrays)."""
+
     @property
     def shape(self) -> tuple[int, int]:
         """Shape of a cell-centred array, (nx, nz)."""
         return (self.nx, self.nz)
+
+    @property
+    def face_shapes(self) -> tuple[tuple[int, int], tuple[int, int]]:
+        """Shapes of the x-face (u) and z-face (w) arrays, ((nx + 1, nz), (nx, nz + 1))."""
+        return (self.nx + 1, self.nz), (self.nx, self.nz + 1)
 
     @property
     def dx(self) -> float:
@@ -100,10 +110,20 @@ class Grid3D:
         if not (self.lx > 0 and self.ly > 0 and self.lz > 0):
             raise ValueError(f"grid lengths must be positive, got lx={self.lx}, ly={self.ly}, lz={self.lz}")
 
+    axes = (0, 1, 2)
+    """The particle axes of the velocity components the gas solves: x, y and z."""
+    velocity_names = ("u", "v", "w")
+    """The names of those components (and of their face arrays)."""
+
     @property
     def shape(self) -> tuple[int, int, int]:
         """Shape of a cell-centred array, (nx, ny, nz)."""
         return (self.nx, self.ny, self.nz)
+
+    @property
+    def face_shapes(self) -> tuple[tuple[int, int, int], ...]:
+        """Shapes of the x-, y- and z-face arrays (u, v, w): :meth:`face_shape` of each axis."""
+        return tuple(self.face_shape(axis) for axis in range(3))
 
     @property
     def spacing(self) -> tuple[float, float, float]:

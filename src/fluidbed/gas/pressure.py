@@ -141,15 +141,42 @@ class AMGPressureSolver:
     ``renew_after``: the most iterations accepted with a kept hierarchy before it is rebuilt from the
     current matrix; ``max_iterations``: the most with a fresh one. After each :meth:`solve`,
     ``iterations`` and ``renewed`` say what it took.
+
+    What the next solve depends on -- the last solution (the start of the next) and the face coefficients
+    the hierarchy was built from -- is its state (:meth:`state_dict`): a solver restored from it rebuilds
+    the same hierarchy, so a run continued from a checkpoint solves exactly as the run that never stopped.
     """
 
     def __init__(self, renew_after: int = 20, max_iterations: int = 500):
         self.renew_after = int(renew_after)
         self.max_iterations = int(max_iterations)
         self._preconditioner = None
+        self._setup = None  # (k_x, k_y, k_z) of the matrix the hierarchy was built from
         self._last = None
         self.iterations = 0
         self.renewed = False
+
+    def _build(self, matrix, coefficients) -> None:
+        """A fresh hierarchy of ``matrix``, the matrix of the face ``coefficients`` (k_x, k_y, k_z)."""
+        self._setup = tuple(np.array(k) for k in coefficients)
+        self._preconditioner = pyamg.ruge_stuben_solver(matrix).aspreconditioner()
+
+    def state_dict(self) -> dict:
+        """The last solution ``last`` (flat) and the hierarchy's coefficients ``setup_k_x``, ``setup_k_y``,
+        ``setup_k_z`` (empty arrays before the first solve)."""
+        empty = np.zeros(0)
+        setup = self._setup or (empty, empty, empty)
+        return {"last": empty if self._last is None else self._last.copy(),
+                **{f"setup_k_{a}": k.copy() for a, k in zip("xyz", setup)}}
+
+    def load_state_dict(self, state: dict, spacing) -> None:
+        """Restore a :meth:`state_dict` of a grid of cell sizes ``spacing`` [m], rebuilding its hierarchy."""
+        last = np.array(state["last"], dtype=np.float64)
+        self._last = last if last.size else None
+        setup = [np.array(state[f"setup_k_{a}"], dtype=np.float64) for a in "xyz"]
+        self._preconditioner = self._setup = None
+        if setup[0].size:
+            self._build(pressure_matrix_3d(*setup, spacing), setup)
 
     def _cg(self, matrix, b, x0, atol, maxiter):
         count = [0]
@@ -172,7 +199,7 @@ class AMGPressureSolver:
         if self._preconditioner is not None:
             x, converged, iterations = self._cg(matrix, rhs, x0, atol, self.renew_after)
         if not converged:
-            self._preconditioner = pyamg.ruge_stuben_solver(matrix).aspreconditioner()
+            self._build(matrix, (k_x, k_y, k_z))
             self.renewed = True
             x, converged, more = self._cg(matrix, rhs, x0, atol, self.max_iterations)
             iterations += more

@@ -341,17 +341,26 @@ class GasSolver:
         self.p = self.rho_f * self.g * (grid.lz - grid.z_centres)[None, :] * np.ones((grid.nx, 1))
 
 
-    def step(self, dt, eps_new, B_u=None, BV_u=None, B_w=None, BV_w=None, S_u=None, S_w=None):
+    @property
+    def velocities(self) -> tuple[np.ndarray, np.ndarray]:
+        """The solved velocity components on their faces, (u, w) [m/s]."""
+        return self.u, self.w
+
+    def face_void_fractions(self) -> tuple[np.ndarray, np.ndarray]:
+        """The void fraction on the faces of (u, w) (:func:`face_void_fraction` of ``eps``)."""
+        return face_void_fraction(self.eps)
+
+    def step(self, dt, eps_new, B=(None, None), BV=(None, None), S=(None, None)):
         """Advance u, w, p by dt [s] to the void fraction eps_new (nx, nz) at the new time.
 
-        Face arrays, x-faces (nx+1, nz) and z-faces (nx, nz+1), None meaning zero:
-        B_u, B_w implicit drag coefficient [kg/(m^3 s)] (>= 0); BV_u, BV_w the matching
-        target term B V [N/m^3]; S_u, S_w explicit sources [N/m^3]. Values on the side-wall
-        faces are ignored, and on the bottom faces unless a distributor resistance is given
-        (they then give the drop over the bottom half cells, module docstring). Stability is
-        the caller's: see max_stable_dt. Returns the relative continuity residual. Raises
-        GasSolverDivergence (state unchanged) on NaN/inf or a residual above rtol.
+        B, BV, S: per component (x-faces (nx+1, nz), z-faces (nx, nz+1); None meaning zero) the
+        implicit drag coefficient [kg/(m^3 s)] (>= 0), its target term B V [N/m^3] and an explicit
+        source [N/m^3]. Values on the side-wall faces are ignored, and on the bottom faces unless a
+        distributor resistance is given (they then give the drop over the bottom half cells, module
+        docstring). Stability is the caller's: see max_stable_dt. Returns the relative continuity
+        residual. Raises GasSolverDivergence (state unchanged) on NaN/inf or a residual above rtol.
         """
+        (B_u, B_w), (BV_u, BV_w), (S_u, S_w) = B, BV, S
         grid = self.grid
         nx, nz, dx, dz = grid.nx, grid.nz, grid.dx, grid.dz
         rho, mu = self.rho_f, self.mu

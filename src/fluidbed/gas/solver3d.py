@@ -214,6 +214,15 @@ class GasSolver3D:
         full_rate[tuple(index)] = rate
         return full_R, full_rate
 
+    @property
+    def velocities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The velocity components on their faces, (u, v, w) [m/s]."""
+        return self.u, self.v, self.w
+
+    def face_void_fractions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The void fraction on the faces of (u, v, w) (:func:`face_void_fraction_3d` of ``eps``)."""
+        return face_void_fraction_3d(self.eps)
+
     # ------------------------------------------------------------------ the step
     def step(self, dt, eps_new, B=(None, None, None), BV=(None, None, None), S=(None, None, None)):
         """Advance u, v, w, p by dt [s] to the void fraction eps_new (nx, ny, nz) at the new time.
@@ -291,6 +300,23 @@ class GasSolver3D:
             grad[:, :, -1] = -p[:, :, -1] / (0.5 * h)
         return grad
 
+    def neg_grad_p_faces(self):
+        """-grad p [Pa/m] on the faces of each axis, (x, y, z): interior faces from the neighbouring cells, the
+        top faces against p = 0 at the outlet; wall and bottom faces copy the nearest interior face (zero
+        along an axis one cell wide). As :meth:`fluidbed.gas.solver.GasSolver.neg_grad_p_faces`."""
+        out = []
+        for c in range(3):
+            g = -self._gradient(self.p, c)
+            if self.grid.shape[c] > 1:
+                index = [slice(None)] * 3
+                for end, inner in ((0, 1), (-1, -2)) if c != 2 else ((0, 1),):
+                    index[c] = end
+                    target = tuple(index)
+                    index[c] = inner
+                    g[target] = g[tuple(index)]
+            out.append(g)
+        return tuple(out)
+
     def _divergence(self, fluxes):
         """Cell divergence [1/s] of the face fluxes eps_f u, eps_f v, eps_f w."""
         return sum((_take(f, c, 1, None) - _take(f, c, 0, -1)) / self.grid.spacing[c] for c, f in enumerate(fluxes))
@@ -335,14 +361,19 @@ class GasSolver3D:
         return float((self.eps[:, :, -1] * self.w[:, :, -1]).sum() * dx * dy)
 
     def state_dict(self) -> dict:
-        """Copies of the state arrays u, v, w, p, eps (for checkpoints)."""
-        return {k: getattr(self, k).copy() for k in ("u", "v", "w", "p", "eps")}
+        """Copies of the state arrays u, v, w, p, eps and the pressure solver's state (``pressure_*``: its
+        start and its hierarchy, :meth:`AMGPressureSolver.state_dict`), for checkpoints."""
+        return {**{k: getattr(self, k).copy() for k in ("u", "v", "w", "p", "eps")},
+                **{f"pressure_{k}": v for k, v in self.pressure_solver.state_dict().items()}}
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore u, v, w, p, eps from :meth:`state_dict` output (shapes checked)."""
+        """Restore u, v, w, p, eps and the pressure solver's state from :meth:`state_dict` output (shapes
+        checked)."""
         grid = self.grid
         shapes = {"u": grid.face_shape(0), "v": grid.face_shape(1), "w": grid.face_shape(2), "p": grid.shape,
                   "eps": grid.shape}
         arrays = checked_state(state, shapes)
         self.eps = checked_void_fraction(arrays["eps"], grid.shape)
         self.u, self.v, self.w, self.p = arrays["u"], arrays["v"], arrays["w"], arrays["p"]
+        self.pressure_solver.load_state_dict({k[9:]: v for k, v in state.items() if k.startswith("pressure_")},
+                                             grid.spacing)

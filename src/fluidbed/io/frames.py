@@ -14,6 +14,9 @@ Layout (SI units, each dataset's ``units`` attribute names them)::
                     K, virtual diameter, gas density and viscosity, dt, ...), fluidbed_version, units
     /grid           x_centres (nx), z_centres (nz); attrs dx, dz, depth, lx, lz
     /gas            time (nt), eps (nt, nx, nz), p (nt, nx, nz), u (nt, nx+1, nz), w (nt, nx, nz+1)
+
+    of a 3-D gas (gas.ny > 1): /grid adds y_centres (ny) and attrs dy, ly (depth = ly); /gas holds
+                    eps, p (nt, nx, ny, nz), u (nt, nx+1, ny, nz), v (nt, nx, ny+1, nz), w (nt, nx, ny, nz+1)
     /particles      time (nf), pos (nf, N, 3), vel (nf, N, 3), diameter (N), id (N)   (rows in id order)
     /bed            time (nb), pressure_drop (nb), height (nb), distributor_load (nb) (NaN where a run
                     older than this series wrote the row)
@@ -49,7 +52,7 @@ import numpy as np
 __all__ = ["FrameFile", "FrameWriteError", "FrameReadError", "read_frames", "open_frames", "series_rows",
            "swmr_writing", "H5_ERRORS"]
 
-_UNITS = {"time": "s", "eps": "1", "p": "Pa", "u": "m/s", "w": "m/s", "pos": "m", "vel": "m/s",
+_UNITS = {"time": "s", "eps": "1", "p": "Pa", "u": "m/s", "v": "m/s", "w": "m/s", "pos": "m", "vel": "m/s",
           "diameter": "m", "pressure_drop": "Pa", "height": "m", "distributor_load": "Pa", "id": "1"}
 
 GROUPS = ("gas", "particles", "bed")
@@ -57,6 +60,17 @@ GROUPS = ("gas", "particles", "bed")
 
 H5_ERRORS = (OSError, RuntimeError)
 """What h5py raises for a file it cannot open (RuntimeError for some torn superblocks)."""
+
+
+def _grid_layout(grid) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The /grid group of a 2-D (x, z) or 3-D gas grid: its cell centres along each axis [m] and its
+    attributes (cell sizes, lengths [m]; ``depth`` the slab's or the box's y extent)."""
+    if len(grid.shape) == 3:
+        dx, dy, dz = grid.spacing
+        return ({f"{a}_centres": grid.centres(k) for k, a in enumerate("xyz")},
+                {"dx": dx, "dy": dy, "dz": dz, "depth": grid.ly, "lx": grid.lx, "ly": grid.ly, "lz": grid.lz})
+    return ({"x_centres": grid.x_centres, "z_centres": grid.z_centres},
+            {k: getattr(grid, k) for k in ("dx", "dz", "depth", "lx", "lz")})
 
 
 class FrameWriteError(RuntimeError):
@@ -171,13 +185,14 @@ class FrameFile:
             f.attrs[k] = v
         if grid is not None:
             g = f.create_group("grid")
-            g.create_dataset("x_centres", data=grid.x_centres).attrs["units"] = "m"
-            g.create_dataset("z_centres", data=grid.z_centres).attrs["units"] = "m"
-            for k in ("dx", "dz", "depth", "lx", "lz"):
-                g.attrs[k] = float(getattr(grid, k))
+            centres, grid_attrs = _grid_layout(grid)
+            for name, values in centres.items():
+                g.create_dataset(name, data=values).attrs["units"] = "m"
+            for k, v in grid_attrs.items():
+                g.attrs[k] = float(v)
             gas = f.create_group("gas")
-            for name, shape in (("time", ()), ("eps", (grid.nx, grid.nz)), ("p", (grid.nx, grid.nz)),
-                                ("u", (grid.nx + 1, grid.nz)), ("w", (grid.nx, grid.nz + 1))):
+            for name, shape in (("time", ()), ("eps", grid.shape), ("p", grid.shape),
+                                *zip(grid.velocity_names, grid.face_shapes)):
                 self._series(gas, name, shape)
         if diameter is not None:
             p = f.create_group("particles")
@@ -328,14 +343,15 @@ def _to_xarray(raw: dict, units: dict) -> dict:
     grid = raw.get("grid")
     if "gas" in raw and grid is not None:
         g = raw["gas"]
-        dx, dz = float(grid["attr:dx"]), float(grid["attr:dz"])
-        nx, nz = g["eps"].shape[1:]
-        coords = {"time": var("gas", "time", ("time",)), "x": var("grid", "x_centres", ("x",)),
-                  "z": var("grid", "z_centres", ("z",)),
-                  "x_face": ("x_face", np.arange(nx + 1) * dx, {"units": "m"}),
-                  "z_face": ("z_face", np.arange(nz + 1) * dz, {"units": "m"})}
-        data = {"eps": var("gas", "eps", ("time", "x", "z")), "p": var("gas", "p", ("time", "x", "z")),
-                "u": var("gas", "u", ("time", "x_face", "z")), "w": var("gas", "w", ("time", "x", "z_face"))}
+        axes = "xyz" if g["eps"].ndim == 4 else "xz"
+        coords = {"time": var("gas", "time", ("time",))}
+        for a, n in zip(axes, g["eps"].shape[1:]):
+            coords[a] = var("grid", f"{a}_centres", (a,))
+            coords[f"{a}_face"] = (f"{a}_face", np.arange(n + 1) * float(grid[f"attr:d{a}"]), {"units": "m"})
+        cells = ("time", *axes)
+        data = {"eps": var("gas", "eps", cells), "p": var("gas", "p", cells)}
+        for a, name in zip(axes, "uvw" if len(axes) == 3 else "uw"):
+            data[name] = var("gas", name, tuple(f"{b}_face" if b == a else b for b in cells))
         out["gas"] = xr.Dataset(data, coords=coords, attrs=dict(attrs, **{k[5:]: v for k, v in grid.items()
                                                                           if k.startswith("attr:")}))
     if "particles" in raw:

@@ -5,7 +5,8 @@ Layout of ``RUN/vtk/`` (SI units)::
     particles_000000.vtu ...   the particles as points: velocity (vector), diameter, id
     particles.pvd              their time series (open this in ParaView)
     gas_000000.vts ...         the gas grid as a structured grid (nx x 1 x nz cells over the slab
-                               depth): eps, p and the gas velocity at the cell centres (vector)
+                               depth; nx x ny x nz of a 3-D gas): eps, p and the gas velocity at the
+                               cell centres (vector)
     gas.pvd                    its time series
 
 File number k is frame k of the same group in ``frames.h5``. Every file, the ``.pvd`` indexes
@@ -87,16 +88,24 @@ class VTKWriter:
         self._add("particles", k, time, name)
         return self.folder / name
 
-    def write_gas(self, k: int, time: float, grid, eps, p, u, w) -> Path:
-        """Frame ``k``: the gas as a structured grid of nx x 1 x nz cells with eps, p and the cell-centre velocity."""
+    def write_gas(self, k: int, time: float, grid, eps, p, velocities) -> Path:
+        """Frame ``k``: the gas as a structured grid with eps, p and the cell-centre velocity: nx x 1 x nz cells
+        over the slab of a 2-D gas (``velocities`` = (u, w)), nx x ny x nz of a 3-D one ((u, v, w))."""
         grid_to_vtk, _, _ = _pyevtk()
         name = self._name("gas", k, "vts")
-        xn, yn, zn = np.meshgrid(grid.x_faces, np.array([0.0, grid.depth]), grid.z_faces, indexing="ij")
-        cells = (grid.nx, 1, grid.nz)
-        ux = (0.5 * (u[:-1] + u[1:])).reshape(cells)
-        uz = (0.5 * (w[:, :-1] + w[:, 1:])).reshape(cells)
+        if len(grid.shape) == 3:
+            xn, yn, zn = np.meshgrid(*(grid.faces(a) for a in range(3)), indexing="ij")
+            cells = grid.shape
+            centre = [np.moveaxis(0.5 * (np.moveaxis(q, a, 0)[:-1] + np.moveaxis(q, a, 0)[1:]), 0, a)
+                      for a, q in enumerate(velocities)]
+        else:
+            xn, yn, zn = np.meshgrid(grid.x_faces, np.array([0.0, grid.depth]), grid.z_faces, indexing="ij")
+            cells = (grid.nx, 1, grid.nz)
+            u, w = velocities
+            centre = [(0.5 * (u[:-1] + u[1:])).reshape(cells), np.zeros(cells),
+                      (0.5 * (w[:, :-1] + w[:, 1:])).reshape(cells)]
         data = {"eps": np.array(eps, dtype=np.float64).reshape(cells), "p": np.array(p, dtype=np.float64).reshape(cells),
-                "velocity": (np.ascontiguousarray(ux), np.zeros(cells), np.ascontiguousarray(uz))}
+                "velocity": tuple(np.ascontiguousarray(c) for c in centre)}
         written = grid_to_vtk(self._tmp(name), np.ascontiguousarray(xn), np.ascontiguousarray(yn),
                               np.ascontiguousarray(zn), cellData=data)
         self._place(written, name)
