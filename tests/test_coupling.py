@@ -200,15 +200,16 @@ def test_virtual_particle_falls_like_the_real_one(method):
     assert -sim.dem.vel[0, 2] == pytest.approx(u_t_real, rel=0.02)
 
 
-def _frozen_lattice_drop(K, method, u0=0.3):
+def _frozen_lattice_drop(K, method, u0=0.3, ny=1):
     """Gas pressure drop - gas head [Pa] and width-averaged eps rows of a frozen simple-cubic lattice of touching
-    1 mm spheres (scaled by K: N / K^3 spheres of K mm), 32 mm high in a 0.032 x 0.012 x 0.096 m slab, 16 mm cells."""
-    lx, ly, lz, height = 0.032, 0.012, 0.096, 0.032
+    1 mm spheres (scaled by K: N / K^3 spheres of K mm), 32 mm high in a 0.032 x 0.012 x 0.096 m slab, 16 mm cells;
+    ``ny`` = 2: in a 0.032 x 0.032 x 0.096 m column under a 3-D gas."""
+    lx, ly, lz, height = 0.032, 0.012 if ny == 1 else 0.032, 0.096, 0.032
     case = case_from_dict({
         "name": "lattice",
         "domain": {"lx": lx, "ly": ly, "lz": lz},
-        "particles": {"diameter": 1.0e-3, "density": RHO_P, "count": 12_288},
-        "gas": {"u0": u0, "nx": 2, "nz": 6, "density": RHO_F, "viscosity": MU},
+        "particles": {"diameter": 1.0e-3, "density": RHO_P, "count": round(12_288 * ly / 0.012)},
+        "gas": {"u0": u0, "nx": 2, "ny": ny, "nz": 6, "density": RHO_F, "viscosity": MU},
         "similarity": {"K": K, "method": method, "count_mode": "nominal"},
     })
     scaled = scale(case)
@@ -219,20 +220,22 @@ def _frozen_lattice_drop(K, method, u0=0.3):
     sim = Simulation(scaled, bed=PackedBed(pos, np.full(len(pos), a / 2)))
     for _ in range(30):  # steady to round-off after ~10 gas steps (the drag is implicit)
         sim.coupling.advance(move_particles=False)
-    return sim.pressure_drop() - scaled.gas_density * 9.81 * lz, sim.gas.eps.mean(axis=0)
+    return sim.pressure_drop() - scaled.gas_density * 9.81 * lz, sim.gas.eps.mean(axis=(0, 1) if ny > 1 else 0)
 
 
-def test_a_frozen_bed_has_the_same_pressure_drop_at_every_K_but_for_the_gas_inertia_of_the_fluid_law():
+@pytest.mark.parametrize("ny", [1, 2])
+def test_a_frozen_bed_has_the_same_pressure_drop_at_every_K_but_for_the_gas_inertia_of_the_fluid_law(ny):
     """Similarity law on a whole bed: the same lattice at K = 1, 2, 4 has the same void fraction on the grid and,
     with the real gas kept (drag method), the same pressure drop. The fluid law (rho_f x K) also multiplies
     the gas's own inertia: the gas slows from U/eps to U leaving the bed and gains ~ rho_f U^2 (1/eps - 1)
     of pressure, K times more than the real gas -- the one part of the bed's pressure drop the law does not keep.
+    In the 2-D gas over a slab and in a 3-D gas (ny = 2) alike.
     """
     eps_bed = 1.0 - math.pi / 6.0
-    ref, eps_ref = _frozen_lattice_drop(1.0, "fluid")
+    ref, eps_ref = _frozen_lattice_drop(1.0, "fluid", ny=ny)
     for K in (2.0, 4.0):
-        drag, eps_drag = _frozen_lattice_drop(K, "drag")
-        fluid, eps_fluid = _frozen_lattice_drop(K, "fluid")
+        drag, eps_drag = _frozen_lattice_drop(K, "drag", ny=ny)
+        fluid, eps_fluid = _frozen_lattice_drop(K, "fluid", ny=ny)
         np.testing.assert_allclose(eps_drag, eps_ref, atol=1e-12)
         np.testing.assert_allclose(eps_fluid, eps_ref, atol=1e-12)
         assert drag == pytest.approx(ref, rel=0.005)

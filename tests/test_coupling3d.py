@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from fluidbed.analysis.data import SLICE_NOTE, load_run
+from fluidbed.analysis.fits import fit_packed_branch, umf_from_fit
 from fluidbed.bed import PackedBed
 from fluidbed.case import CaseError, case_from_dict
 from fluidbed.correlations import ergun_pressure_gradient, umf_wen_yu
@@ -25,16 +26,18 @@ U_MF = float(umf_wen_yu(D, RHO_P, RHO_F, MU))
 BOX, LZ = 0.048, 0.3  # a square column 12 d wide, 3-d cells
 
 
-def box_case(u0, ny=4, count=2000, **gas):
+def box_case(u0, ny=4, count=2000, width=BOX, **gas):
     """2000 spheres of 4 mm (a bed about 0.06 m high) in a 0.048 x 0.048 x 0.3 m column, 12 mm gas cells; ny = 1:
-    the 2-D gas over the column's depth."""
+    the 2-D gas over the column's depth; ``width``: a square column as wide, with as many 12 mm cells as fit."""
+    cells = round(width / 0.012)
     return case_from_dict({
         "name": "box3d",
-        "domain": {"lx": BOX, "ly": BOX, "lz": LZ},
+        "domain": {"lx": width, "ly": width, "lz": LZ},
         "particles": {"diameter": D, "density": RHO_P, "count": count, "seed": 5},
         "contact": {"restitution": 0.9, "friction": 0.3},
         "walls": {"friction": 0.0},
-        "gas": {"u0": u0, "nx": 4, "ny": ny, "nz": 25, "density": RHO_F, "viscosity": MU, **gas},
+        "gas": {"u0": u0, "nx": cells, "ny": 1 if ny == 1 else cells, "nz": 25, "density": RHO_F, "viscosity": MU,
+                **gas},
         "time": {"settle_time": 0.4},
     })
 
@@ -95,6 +98,22 @@ def test_fluidized_bed_carries_its_weight_and_balances_momentum(packed_bed):
     assert _balance_closes(sim.coupling)
     # the gas moves across the depth too: the bed is not a slab flow
     assert np.abs(sim.gas.v).max() > 0.05 * 2.0 * U_MF
+
+
+def test_minimum_fluidization_velocity_from_pressure_sweep():
+    """A column 16 d wide both ways: the packed-branch pressure drops (particles free to move) fitted by
+    a U + b U^2 meet the bed weight at Wen and Yu's U_mf (15 %)."""
+    width = 16 * D
+    sim = Simulation(scale(box_case(0.0, width=width, count=6000)), use_cache=False)
+    bed = PackedBed(sim.dem.by_id(sim.dem.pos), sim.dem.by_id(sim.dem.radius))
+    weight = float(np.sum(sim.dem.mass) * 9.81 / width**2)
+    speeds = np.array([0.2, 0.4, 0.6]) * U_MF
+    drops = []
+    for u0 in speeds:
+        sim = Simulation(scale(box_case(u0, width=width, count=6000)), bed=bed)
+        sim.run(0.05)
+        drops.append(sim.pressure_drop() - RHO_F * 9.81 * LZ)
+    assert umf_from_fit(*fit_packed_branch(speeds, drops), weight) == pytest.approx(U_MF, rel=0.15)
 
 
 def _one_cell_deep_3d(sim):

@@ -4,6 +4,7 @@ One module per concern (docs/physics.md §4):
 
 - :mod:`.data`        ``load_run(run_dir) -> RunData`` (frames.h5 → NumPy arrays)
 - :mod:`.bubbles`     ``detect_bubbles(eps, x_c, z_c, threshold)`` on one ε field
+- :mod:`.bubbles3d`   ``detect_bubbles_3d(eps, centres)`` on a 3-D ε field, ``track_run_bubbles_3d(run_dir)``
 - :mod:`.tracking`    ``track_bubbles(frames)`` / ``BubbleTracker`` frame to frame
 - :mod:`.statistics`  ``bubble_crossings``, ``bubble_statistics`` at a height (Table 3)
 - :mod:`.signals`     probes of a gas field at a height, Welch spectra and dominant frequencies
@@ -17,6 +18,7 @@ Analysis reads files; it never touches the live simulation.
 """
 
 from .bubbles import BubbleFrame, bed_surface_height, detect_bubbles, detect_bubbles_series
+from .bubbles3d import BubbleFrame3D, detect_bubbles_3d, track_run_bubbles_3d
 from .data import RunData, load_run
 from .flow import bed_signals, particle_fields, run_bed_signals, select_top_layer, tracer_positions
 from .report import analyze_run
@@ -32,6 +34,9 @@ __all__ = [
     "detect_bubbles",
     "detect_bubbles_series",
     "bed_surface_height",
+    "BubbleFrame3D",
+    "detect_bubbles_3d",
+    "track_run_bubbles_3d",
     "BubbleTracker",
     "TrackSet",
     "track_bubbles",

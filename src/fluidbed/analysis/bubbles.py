@@ -72,6 +72,20 @@ class BubbleFrame:
     def __len__(self) -> int:
         return int(self.area.size)
 
+    @property
+    def size(self) -> np.ndarray:
+        """What the tracker compares between frames: the area [m²]."""
+        return self.area
+
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """The detection raster's pixel sizes (Δx, Δz) [m]."""
+        return (self.pixel_dx, self.pixel_dz)
+
+    def centres(self) -> np.ndarray:
+        """Centroids (m, 2) [m], (x, z)."""
+        return np.column_stack([self.x, self.z])
+
     def drop_labels(self) -> "BubbleFrame":
         self.labels = None
         return self

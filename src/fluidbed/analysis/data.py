@@ -57,6 +57,7 @@ class RunData:
     u0: float | None = None  # superficial gas velocity [m/s], from case_json gas.u0
     # grid
     x_c: np.ndarray | None = None
+    y_c: np.ndarray | None = None  # of a 3-D gas only
     z_c: np.ndarray | None = None
     dx: float | None = None
     dz: float | None = None
@@ -120,10 +121,10 @@ def _read(group, name, sel=None, rows=None):
     return np.asarray(data)
 
 
-def _gas_rows(ds, rows):
+def _gas_rows(ds, rows, whole: bool = False):
     """Rows ``rows`` (a slice or increasing indices) of a gas series: of a 3-D gas (nt, nx, ny, nz) its
-    vertical slice at mid-depth, j = ny // 2 (:data:`SLICE_NOTE`)."""
-    return np.asarray(ds[rows] if ds.ndim != 4 else ds[rows, :, ds.shape[2] // 2, :])
+    vertical slice at mid-depth, j = ny // 2 (:data:`SLICE_NOTE`), unless ``whole``."""
+    return np.asarray(ds[rows] if ds.ndim != 4 or whole else ds[rows, :, ds.shape[2] // 2, :])
 
 
 SLICE_NOTE = ("a 3-D gas: the gas fields here are its vertical slice at mid-depth (cells j = ny // 2, "
@@ -194,6 +195,7 @@ def _load(path: Path, run: RunData, gas, particles, particle_frames, gas_frames)
         g = f.get("grid")
         if g is not None:
             run.x_c = _read(g, "x_centres")
+            run.y_c = _read(g, "y_centres")
             run.z_c = _read(g, "z_centres")
             run.dx, run.dz = _attr(g, "dx"), _attr(g, "dz")
             run.depth, run.lx, run.lz = _attr(g, "depth"), _attr(g, "lx"), _attr(g, "lz")
@@ -243,29 +245,30 @@ def particle_frame_count(run_dir: str | Path) -> tuple[int, int]:
         return series_rows(f["particles"]), int(f["particles"]["pos"].shape[1])
 
 
-def iter_gas_frames(run_dir: str | Path, names=("eps",), chunk: int = 128, start: int = 0, stop: int | None = None):
+def iter_gas_frames(run_dir: str | Path, names=("eps",), chunk: int = 128, start: int = 0, stop: int | None = None,
+                    whole: bool = False):
     """Yield ``(n, t_n, {name: field_n})`` for gas frames ``start`` <= n < ``stop`` (default: all there are),
     reading ``chunk`` frames at a time.
 
     Keeps memory bounded for long runs; ``names`` are datasets under ``/gas`` (eps, p); of a 3-D gas, their
-    vertical slice at mid-depth (as :func:`load_run`).
+    vertical slice at mid-depth (as :func:`load_run`), or with ``whole`` the 3-D fields.
     """
     try:
-        yield from _gas_frames(run_dir, names, chunk, start, stop)
+        yield from _gas_frames(run_dir, names, chunk, start, stop, whole)
     except FrameReadError:
         raise
     except _READ_ERRORS as exc:
         raise _unreadable(run_dir, exc) from None
 
 
-def _gas_frames(run_dir, names, chunk, start, stop):
+def _gas_frames(run_dir, names, chunk, start, stop, whole):
     with open_frames(frames_path(run_dir)) as f:
         g = f["gas"]
         t = np.asarray(g["time"][:series_rows(g) if stop is None else min(stop, series_rows(g))])
         names = [nm for nm in names if nm in g]
         for a in range(start, t.size, chunk):
             b = min(t.size, a + chunk)
-            block = {nm: _gas_rows(g[nm], slice(a, b)) for nm in names}
+            block = {nm: _gas_rows(g[nm], slice(a, b), whole) for nm in names}
             for n in range(a, b):
                 yield n, float(t[n]), {nm: block[nm][n - a] for nm in names}
 

@@ -24,6 +24,12 @@ Matching, frame n → n+1 (interval Δt):
 
 Rise velocity of a step: u = (x_{n+1} − x_n)/(t_{n+1} − t_n), only between
 points of one track, so never across a split or a coalescence.
+
+The same tracker follows the bubbles of a 3-D void fraction
+(:class:`fluidbed.analysis.bubbles3d.BubbleFrame3D`): positions, pixels and the
+overlap are then in (x, y, z), the size compared is the volume, and the
+track set has the y column too. What it reads of a frame: ``centres()``,
+``spacing``, ``size``, ``diameter``, ``labels``, ``frame``, ``time``.
 """
 
 from __future__ import annotations
@@ -51,26 +57,23 @@ class _Track:
     frames: list = field(default_factory=list)
     times: list = field(default_factory=list)
     bubbles: list = field(default_factory=list)
-    x: list = field(default_factory=list)
-    z: list = field(default_factory=list)
-    area: list = field(default_factory=list)
+    centres: list = field(default_factory=list)
+    size: list = field(default_factory=list)
     diameter: list = field(default_factory=list)
     end_event: str = ""
 
-    def add(self, fr: BubbleFrame, j: int) -> None:
+    def add(self, fr, j: int) -> None:
         self.frames.append(fr.frame)
         self.times.append(fr.time)
         self.bubbles.append(j)
-        self.x.append(float(fr.x[j]))
-        self.z.append(float(fr.z[j]))
-        self.area.append(float(fr.area[j]))
+        self.centres.append(fr.centres()[j])
+        self.size.append(float(fr.size[j]))
         self.diameter.append(float(fr.diameter[j]))
 
-    def velocity(self) -> tuple[float, float]:
+    def velocity(self, dim: int) -> np.ndarray:
         if len(self.times) < 2:
-            return 0.0, 0.0
-        dt = self.times[-1] - self.times[-2]
-        return (self.x[-1] - self.x[-2]) / dt, (self.z[-1] - self.z[-2]) / dt
+            return np.zeros(dim)
+        return (self.centres[-1] - self.centres[-2]) / (self.times[-1] - self.times[-2])
 
 
 @dataclass
@@ -79,7 +82,8 @@ class TrackSet:
 
     Point columns: ``track_id, frame, time, bubble`` (index in its frame),
     ``x, z, area, diameter`` and ``u_x, u_z``, the velocity of the step that
-    ends at the point (NaN at a track's first point).
+    ends at the point (NaN at a track's first point). Of 3-D bubbles ``area``
+    is the volume [m³], and ``y``, ``u_y`` are there too (None in 2-D).
     Per-track columns (index = track id): ``start_event``, ``end_event``,
     ``offsets`` (points of track k are ``offsets[k]:offsets[k+1]``).
     ``t_first``, ``t_last``: the time span of the frames that were tracked.
@@ -101,6 +105,8 @@ class TrackSet:
     t_first: float
     t_last: float
     n_frames: int
+    y: np.ndarray | None = None
+    u_y: np.ndarray | None = None
 
     @property
     def n_tracks(self) -> int:
@@ -183,29 +189,28 @@ class BubbleTracker:
         self._tracks.append(t)
         return tid
 
-    def _links(self, a: BubbleFrame, b: BubbleFrame, pred: np.ndarray) -> np.ndarray:
+    def _links(self, a, b, pred: np.ndarray) -> np.ndarray:
         """Boolean (na, nb): bubble a (moved to its prediction) overlaps bubble b."""
         na, nb = len(a), len(b)
         if na == 0 or nb == 0:
             return np.zeros((na, nb), dtype=bool)
         la, lb = a.labels, b.labels
         if self.use_overlap and la is not None and lb is not None and la.shape == lb.shape:
-            ii, kk = np.nonzero(la)
-            ia = la[ii, kk] - 1
-            si = np.rint((pred[:, 0] - a.x) / a.pixel_dx).astype(int)
-            sk = np.rint((pred[:, 1] - a.z) / a.pixel_dz).astype(int)
-            ii2, kk2 = ii + si[ia], kk + sk[ia]
-            ok = (ii2 >= 0) & (ii2 < lb.shape[0]) & (kk2 >= 0) & (kk2 < lb.shape[1])
-            ia, ib = ia[ok], lb[ii2[ok], kk2[ok]] - 1
+            index = np.nonzero(la)
+            ia = la[index] - 1
+            shift = np.rint((pred - a.centres()) / np.asarray(a.spacing)).astype(int)
+            moved = [i + shift[ia, axis] for axis, i in enumerate(index)]
+            ok = np.all([(i >= 0) & (i < n) for i, n in zip(moved, lb.shape)], axis=0)
+            ia, ib = ia[ok], lb[tuple(i[ok] for i in moved)] - 1
             hit = ib >= 0
             links = np.zeros((na, nb), dtype=bool)
             links[ia[hit], ib[hit]] = True
             return links
-        d = np.hypot(pred[:, 0, None] - b.x[None, :], pred[:, 1, None] - b.z[None, :])
+        d = np.linalg.norm(pred[:, None, :] - b.centres()[None, :, :], axis=2)
         return d < 0.5 * (a.diameter[:, None] + b.diameter[None, :])
 
     # ------------------------------------------------------------------ public
-    def update(self, fr: BubbleFrame) -> None:
+    def update(self, fr) -> None:
         """Add the next frame (its time must be later than the previous one's)."""
         self._n_frames += 1
         if self._t_first is None:
@@ -219,15 +224,13 @@ class BubbleTracker:
         if not dt > 0:
             raise ValueError("frames must be given in increasing time")
         na, nb = len(prev), len(fr)
-        pred = np.zeros((na, 2))
-        for j in range(na):
-            vx, vz = self._tracks[self._prev_track[j]].velocity()
-            pred[j] = (prev.x[j] + vx * dt, prev.z[j] + vz * dt)
+        dim = len(prev.spacing)
+        pred = prev.centres() + dt * np.array([self._tracks[t].velocity(dim) for t in self._prev_track]).reshape(na, dim)
 
         links = self._links(prev, fr, pred)
         ff = self.fragment_fraction
-        sig_child = links & (fr.area[None, :] >= ff * prev.area[:, None])
-        sig_parent = links & (prev.area[:, None] >= ff * fr.area[None, :])
+        sig_child = links & (fr.size[None, :] >= ff * prev.size[:, None])
+        sig_parent = links & (prev.size[:, None] >= ff * fr.size[None, :])
         split = sig_child.sum(axis=1) >= 2  # (na,)
         merged = sig_parent.sum(axis=0) >= 2  # (nb,)
         end_as = np.full(na, "", dtype=object)
@@ -245,10 +248,9 @@ class BubbleTracker:
         if free_a.size and free_b.size:
             radius = self.search_radius
             if radius is None:
-                radius = self.max_speed * dt + 2.0 * max(prev.pixel_dx, prev.pixel_dz)
-            pa = pred[free_a]
-            d = np.hypot(pa[:, 0, None] - fr.x[None, free_b], pa[:, 1, None] - fr.z[None, free_b])
-            ratio = fr.area[None, free_b] / prev.area[free_a, None]
+                radius = self.max_speed * dt + 2.0 * max(prev.spacing)
+            d = np.linalg.norm(pred[free_a][:, None, :] - fr.centres()[free_b][None, :, :], axis=2)
+            ratio = fr.size[None, free_b] / prev.size[free_a, None]
             ratio = np.maximum(ratio, 1.0 / ratio)
             ok = (d <= radius) & (ratio <= self.area_ratio_max)
             if ok.any():
@@ -285,27 +287,30 @@ class BubbleTracker:
                 return np.zeros(0, dtype=dtype)
             return np.concatenate([np.asarray(getattr(t, name), dtype=dtype) for t in tracks])
 
-        time, x, z = cat("times"), cat("x"), cat("z")
-        u_x = np.full(time.size, np.nan)
-        u_z = np.full(time.size, np.nan)
+        time = cat("times")
+        dim = 2 if self._prev is None else len(self._prev.spacing)
+        centres = np.concatenate([np.reshape(t.centres, (-1, dim)) for t in tracks]) if tracks else np.zeros((0, dim))
+        u = np.full(centres.shape, np.nan)
         if time.size > 1:
             dtp = np.diff(time)
             cont = np.ones(time.size - 1, dtype=bool)
             cont[offsets[1:-1] - 1] = False  # no step across track boundaries
             with np.errstate(divide="ignore", invalid="ignore"):
-                u_x[1:] = np.where(cont, np.diff(x) / dtp, np.nan)
-                u_z[1:] = np.where(cont, np.diff(z) / dtp, np.nan)
+                u[1:] = np.where(cont[:, None], np.diff(centres, axis=0) / dtp[:, None], np.nan)
+        three_d = dim == 3
         return TrackSet(
             track_id=np.repeat(np.arange(len(tracks)), lens),
             frame=cat("frames", int),
             time=time,
             bubble=cat("bubbles", int),
-            x=x,
-            z=z,
-            area=cat("area"),
+            x=centres[:, 0],
+            z=centres[:, -1],
+            area=cat("size"),
             diameter=cat("diameter"),
-            u_x=u_x,
-            u_z=u_z,
+            u_x=u[:, 0],
+            u_z=u[:, -1],
+            y=centres[:, 1] if three_d else None,
+            u_y=u[:, 1] if three_d else None,
             offsets=offsets,
             start_event=np.array([t.start_event for t in tracks], dtype="U12"),
             end_event=np.array([t.end_event for t in tracks], dtype="U12"),

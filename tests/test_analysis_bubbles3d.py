@@ -1,0 +1,105 @@
+"""Bubbles of a 3-D void fraction: detection (volume, equivalent diameter, centroid, freeboard) and tracking."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fluidbed.analysis.bubbles3d import detect_bubbles_3d, track_run_bubbles_3d
+from fluidbed.analysis.statistics import bubble_crossings
+from fluidbed.analysis.tracking import track_bubbles
+from fluidbed.gas.grid import Grid3D
+from fluidbed.io.frames import FrameFile
+
+H = 0.005  # 5 mm cells
+N = (40, 40, 80)  # 0.2 x 0.2 x 0.4 m
+CENTRES = [(np.arange(n) + 0.5) * H for n in N]
+
+
+def sphere_field(spheres, eps_bed=0.45, bed_height=None):
+    """eps of a bed with spheres (x, y, z, D) of gas; gas above ``bed_height``."""
+    x, y, z = np.meshgrid(*CENTRES, indexing="ij")
+    eps = np.full(N, eps_bed)
+    for cx, cy, cz, d in spheres:
+        eps[(x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 <= (d / 2) ** 2] = 1.0
+    if bed_height is not None:
+        eps[z > bed_height] = 1.0
+    return eps
+
+
+@settings(max_examples=25, deadline=None)
+@given(d=st.floats(0.05, 0.08), x0=st.floats(0.06, 0.14), y0=st.floats(0.06, 0.14), z0=st.floats(0.06, 0.2))
+def test_sphere_volume_diameter_and_centroid(d, x0, y0, z0):
+    """A sphere 10 to 16 cells across: its equivalent-volume diameter within 3 %, its centroid within a
+    tenth of a cell (the cells whose centres lie inside it: a voxel sphere)."""
+    fr = detect_bubbles_3d(sphere_field([(x0, y0, z0, d)], bed_height=0.3), CENTRES)
+    assert len(fr) == 1
+    assert fr.diameter[0] == pytest.approx(d, rel=0.03)
+    assert fr.volume[0] == pytest.approx(fr.n_cells[0] * H**3)
+    assert fr.centres()[0] == pytest.approx([x0, y0, z0], abs=0.1 * H)
+
+
+def test_freeboard_erupting_and_wall_bubbles():
+    """The freeboard and a bubble breaking through the surface are not bubbles; one against a wall is; two
+    spheres touching only at an edge are one bubble (26-connected)."""
+    eps = sphere_field([(0.1, 0.1, 0.28, 0.05),  # reaches the surface at 0.3
+                        (0.02, 0.1, 0.1, 0.04),  # against the wall x = 0
+                        ], bed_height=0.3)
+    fr = detect_bubbles_3d(eps, CENTRES)
+    assert len(fr) == 1 and fr.x[0] < 0.03
+    diagonal = np.full(N, 0.45)
+    diagonal[10:14, 10:14, 10:14] = 1.0
+    diagonal[14:18, 14:18, 14:18] = 1.0  # shares one corner with the first
+    assert len(detect_bubbles_3d(diagonal, CENTRES)) == 1
+    assert len(detect_bubbles_3d(diagonal, CENTRES, min_volume=2 * 64 * H**3 + 1e-12)) == 0
+
+
+@pytest.mark.parametrize("u", [0.4, 1.1])
+def test_rise_velocity_of_a_rising_sphere(u):
+    """A sphere rising at u (a fraction of a cell per frame) and drifting in y: the tracked velocity is u
+    to 2 %, the crossing of a plane counted once with that velocity."""
+    dt, d = 0.004, 0.05
+    frames = [detect_bubbles_3d(sphere_field([(0.1, 0.08 + 0.2 * n * dt, 0.06 + u * n * dt, d)], bed_height=0.35),
+                                CENTRES, frame=n, time=n * dt) for n in range(40)]
+    tracks = track_bubbles(frames)
+    assert tracks.n_tracks == 1 and tracks.y is not None
+    steps = ~np.isnan(tracks.u_z)
+    assert np.mean(tracks.u_z[steps]) == pytest.approx(u, rel=0.02)
+    assert np.mean(tracks.u_y[steps]) == pytest.approx(0.2, rel=0.05)
+    crossings = bubble_crossings(tracks, height=0.1, velocity_window=3)
+    assert crossings.size == 1 and crossings["u_b"][0] == pytest.approx(u, rel=0.05)
+
+
+def test_coalescence_ends_the_tracks():
+    """Two spheres side by side that merge into one: both tracks end at the merger, a new one starts, and no
+    step velocity spans the jump of the centroid."""
+    dt, d = 0.01, 0.04
+    frames = []
+    for n in range(12):
+        gap = max(0.0, 0.06 - 0.01 * n)  # centres 0.06 apart, closing
+        spheres = [(0.1 - gap / 2 - d / 2, 0.1, 0.1 + 0.2 * n * dt, d), (0.1 + gap / 2 + d / 2, 0.1, 0.1 + 0.2 * n * dt, d)]
+        frames.append(detect_bubbles_3d(sphere_field(spheres, bed_height=0.35), CENTRES, frame=n, time=n * dt))
+    assert len(frames[0]) == 2 and len(frames[-1]) == 1
+    tracks = track_bubbles(frames)
+    assert "merge" in set(tracks.end_event) and "merge" in set(tracks.start_event)
+    # each sphere closes in at 0.5 m/s (a cell a frame) and rises at 0.2 m/s (0.4 of a cell: the voxel centroid
+    # steps by 0.15-0.25 m/s); the jump of the merged centroid, 4.5 cells, is no velocity
+    assert np.nanmax(np.abs(tracks.u_x)) == pytest.approx(0.5, rel=1e-6)
+    assert np.nanmax(np.abs(tracks.u_z - 0.2)) < 0.06
+
+
+def test_a_run_folders_bubbles_are_tracked_from_its_frames(tmp_path):
+    """track_run_bubbles_3d reads a 3-D run's frames.h5 (written as a run writes it) from t_start on."""
+    grid = Grid3D(*N, *(n * H for n in N))
+    frames = FrameFile(tmp_path / "frames.h5")
+    frames.create({}, grid=grid)
+    dt, u = 0.01, 0.5
+    for n in range(25):
+        eps = sphere_field([(0.1, 0.1, 0.06 + u * n * dt, 0.06)], bed_height=0.35)
+        zero = {name: np.zeros(shape) for name, shape in zip(grid.velocity_names, grid.face_shapes)}
+        frames.write("gas", n, time=n * dt, eps=eps, p=np.zeros(N), **zero)
+    frames.close()
+    tracks = track_run_bubbles_3d(tmp_path, t_start=0.05)
+    assert tracks.n_tracks == 1 and tracks.time[0] == pytest.approx(0.05)
+    assert np.nanmean(tracks.u_z) == pytest.approx(u, rel=0.02)
+    assert tracks.diameter == pytest.approx(0.06, rel=0.03)
