@@ -141,25 +141,27 @@ def test_the_packed_bed_is_made_on_the_case_device(monkeypatch):
     np.testing.assert_allclose(beds[1].pos, beds[0].pos, rtol=0, atol=1e-13)
 
 
-def _coupled_pair(**tables):
-    data = small_case_dict(particles={"count": 60}, time={"settle_time": 0.05}, gas={"coupling_interval": 10}, **tables)
+def _coupled_pair(ny=1, **tables):
+    data = small_case_dict(particles={"count": 60}, time={"settle_time": 0.05}, gas={"coupling_interval": 10, "ny": ny},
+                           **tables)
     cpu = scale(case_from_dict(data))
     gpu = scale(case_from_dict(dict(data, device="cuda")))
     bed = create_bed(cpu, use_cache=False)
     return Simulation(cpu, bed=bed), Simulation(gpu, bed=bed)
 
 
-def test_coupled_gpu_run_matches_cpu():
+@pytest.mark.parametrize("ny", [1, 2])
+def test_coupled_gpu_run_matches_cpu(ny):
     """CFD-DEM: void fraction, drag, pressure force and the gas agree with the CPU path to round-off,
-    and the GPU path's momentum exchange balances like the CPU's."""
-    a, b = _coupled_pair()
+    and the GPU path's momentum exchange balances like the CPU's; with the 2-D gas and with a 3-D one."""
+    a, b = _coupled_pair(ny)
     assert b.dem.device == "cuda"
     for _ in range(3):
         a.advance()
         b.advance()
     np.testing.assert_allclose(b.dem.by_id(b.dem.pos), a.dem.by_id(a.dem.pos), rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.dem.by_id(b.dem.vel), a.dem.by_id(a.dem.vel), rtol=0, atol=1e-9)
-    for name in ("eps", "u", "w", "p"):
+    for name in ("eps", *a.grid.velocity_names, "p"):
         ref = getattr(a.gas, name)
         np.testing.assert_allclose(getattr(b.gas, name), ref, rtol=0, atol=1e-10 * max(1.0, np.abs(ref).max()))
     balance = b.coupling.momentum_balance()

@@ -286,8 +286,7 @@ class Case(_Table):
                 ("gas.distributor_pressure_drop", g.distributor_pressure_drop, g.distributor_pressure_drop is not None,
                  "none (the plate is of the 2-D gas)"),
                 ("gas.smoothing_length", g.smoothing_length, g.smoothing_length > 0.0,
-                 "0 (the smoothing is of the 2-D gas)"),
-                ("device", self.device, self.device != "cpu", '"cpu" (the GPU maps onto the 2-D gas only)')):
+                 "0 (the smoothing is of the 2-D gas)")):
             if bad:
                 raise ValueError(f"{key} = {_value(value)} with gas.ny = {g.ny}: allowed with a 3-D gas: {allowed}")
         return self

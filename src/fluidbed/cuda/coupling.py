@@ -17,9 +17,9 @@ import math
 import numpy as np
 from numba import cuda
 
-from ..gas.grid import Grid2D
+from ..gas.grid import Grid2D, Grid3D
 from ..gas.particle_forces import gas_force, particle_drag_coefficient
-from ..gas.void_fraction import _CELLS, _U_FACES, _W_FACES, _linear_weights
+from ..gas.void_fraction import _linear_weights
 from .dem import CudaDEMSystem, device_function, launch
 
 __all__ = ["CudaParticles"]
@@ -30,15 +30,19 @@ _gas_force = device_function(gas_force)
 
 
 @cuda.jit(cache=True)
-def _k_gather(field, pos, dx, ox, dz, oz, scale_volume, radius, divide, divisor, out, col):
-    """out[p, col] = bilinear value of ``field`` (nodes at ((i + ox) dx, (k + oz) dz)) at particle p,
-    times pi d^3 / 6 if ``scale_volume``, divided by divisor[p] if ``divide``."""
+def _k_gather(field, pos, spacing, offset, scale_volume, radius, divide, divisor, out, col):
+    """out[p, col] = trilinear value of ``field`` (nodes at ((i + o_x) dx, (j + o_y) dy, (k + o_z) dz)) at
+    particle p, times pi d^3 / 6 if ``scale_volume``, divided by divisor[p] if ``divide``."""
     p = cuda.grid(1)
     if p >= pos.shape[0]:
         return
-    i0, i1, wx0, wx1 = _weights(pos[p, 0] / dx - ox, field.shape[0])
-    k0, k1, wz0, wz1 = _weights(pos[p, 2] / dz - oz, field.shape[1])
-    value = wx0 * (wz0 * field[i0, k0] + wz1 * field[i0, k1]) + wx1 * (wz0 * field[i1, k0] + wz1 * field[i1, k1])
+    i0, i1, wx0, wx1 = _weights(pos[p, 0] / spacing[0] - offset[0], field.shape[0])
+    j0, j1, wy0, wy1 = _weights(pos[p, 1] / spacing[1] - offset[1], field.shape[1])
+    k0, k1, wz0, wz1 = _weights(pos[p, 2] / spacing[2] - offset[2], field.shape[2])
+    value = (wx0 * (wy0 * (wz0 * field[i0, j0, k0] + wz1 * field[i0, j0, k1])
+                    + wy1 * (wz0 * field[i0, j1, k0] + wz1 * field[i0, j1, k1]))
+             + wx1 * (wy0 * (wz0 * field[i1, j0, k0] + wz1 * field[i1, j0, k1])
+                      + wy1 * (wz0 * field[i1, j1, k0] + wz1 * field[i1, j1, k1])))
     if scale_volume:
         r = radius[p]
         value *= 4.0 / 3.0 * math.pi * r * r * r
@@ -48,20 +52,23 @@ def _k_gather(field, pos, dx, ox, dz, oz, scale_volume, radius, divide, divisor,
 
 
 @cuda.jit(cache=True)
-def _k_scatter(values, col, factor, factor_col, pos, dx, ox, dz, oz, out):
-    """out += bilinear weights x values[p, col] (x factor[p, factor_col] if factor_col >= 0), by atomics."""
+def _k_scatter(values, col, factor, factor_col, pos, spacing, offset, out):
+    """out += trilinear weights x values[p, col] (x factor[p, factor_col] if factor_col >= 0), by atomics."""
     p = cuda.grid(1)
     if p >= pos.shape[0]:
         return
     v = values[p, col]
     if factor_col >= 0:
         v *= factor[p, factor_col]
-    i0, i1, wx0, wx1 = _weights(pos[p, 0] / dx - ox, out.shape[0])
-    k0, k1, wz0, wz1 = _weights(pos[p, 2] / dz - oz, out.shape[1])
-    cuda.atomic.add(out, (i0, k0), wx0 * wz0 * v)
-    cuda.atomic.add(out, (i0, k1), wx0 * wz1 * v)
-    cuda.atomic.add(out, (i1, k0), wx1 * wz0 * v)
-    cuda.atomic.add(out, (i1, k1), wx1 * wz1 * v)
+    i0, i1, wx0, wx1 = _weights(pos[p, 0] / spacing[0] - offset[0], out.shape[0])
+    j0, j1, wy0, wy1 = _weights(pos[p, 1] / spacing[1] - offset[1], out.shape[1])
+    k0, k1, wz0, wz1 = _weights(pos[p, 2] / spacing[2] - offset[2], out.shape[2])
+    for i, wx in ((i0, wx0), (i1, wx1)):
+        for j, wy in ((j0, wy0), (j1, wy1)):
+            w = wx * wy * v
+            if w != 0.0:
+                cuda.atomic.add(out, (i, j, k0), w * wz0)
+                cuda.atomic.add(out, (i, j, k1), w * wz1)
 
 
 @cuda.jit(cache=True)
@@ -95,13 +102,28 @@ def _k_gas_forces(coef, u_p, pressure_force, vel, dt, external_force, impulse):
         _gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse)
 
 
-class CudaParticles:
-    """Per-particle coupling arrays and grid mappings on the GPU, for a :class:`CudaDEMSystem`."""
+def _node_sets(grid: Grid2D | Grid3D):
+    """The grid as the kernels see it, always three axes (a 2-D grid is one cell deep, over its slab's depth):
+    (spacing (dx, dy, dz), the cells' (shape, offsets), and per velocity component the faces' (shape, offsets))."""
+    if isinstance(grid, Grid3D):
+        cells = (grid.shape, (0.5, 0.5, 0.5))
+        faces = [(grid.face_shape(a), tuple(0.0 if b == a else 0.5 for b in range(3))) for a in range(3)]
+        return grid.spacing, cells, faces
+    u, w = (_one_deep(shape) for shape in grid.face_shapes)
+    return ((grid.dx, grid.depth, grid.dz), (_one_deep(grid.shape), (0.5, 0.5, 0.5)),
+            [(u, (0.0, 0.5, 0.5)), (w, (0.5, 0.5, 0.0))])
 
-    def __init__(self, dem: CudaDEMSystem, grid: Grid2D):
-        if not isinstance(grid, Grid2D):
-            raise ValueError("the GPU's particle side maps onto the 2-D gas grid only (gas.ny = 1): run a 3-D gas "
-                             "with device = \"cpu\"")
+
+def _one_deep(shape: tuple[int, int]) -> tuple[int, int, int]:
+    """A 2-D (x, z) array's shape as that of a grid one cell deep."""
+    return (shape[0], 1, shape[1])
+
+
+class CudaParticles:
+    """Per-particle coupling arrays and grid mappings on the GPU, for a :class:`CudaDEMSystem`: trilinear cloud in
+    cell, on a 3-D grid or on a 2-D one as a grid one cell deep (whose mappings are the bilinear ones exactly)."""
+
+    def __init__(self, dem: CudaDEMSystem, grid: Grid2D | Grid3D):
         self.dem = dem
         self.grid = grid
         self._volume = cuda.device_array((dem.n, 1))
@@ -111,35 +133,35 @@ class CudaParticles:
     def array(self, name: str, shape: tuple[int, ...]):
         return self.dem.attach(name, cuda.to_device(np.zeros(shape)))
 
-    def _scatter(self, values, col, shape, offsets, factor=None, factor_col=-1) -> np.ndarray:
-        g = self.grid
-        out = cuda.to_device(np.zeros(shape))
+    def _scatter(self, values, col, nodes, shape, factor=None, factor_col=-1) -> np.ndarray:
+        """Sum over the particles of the weights x values[:, col] onto ``nodes`` ((shape, offsets)), returned in
+        ``shape`` (the grid's own)."""
+        spacing = _node_sets(self.grid)[0]
+        out = cuda.to_device(np.zeros(nodes[0]))
         launch(_k_scatter, self.dem.n, values, col, self._unused if factor is None else factor, factor_col,
-               self.dem.device_array("pos"), g.dx, offsets[0], g.dz, offsets[1], out)
-        return out.copy_to_host()
-
-    def _faces(self):
-        g = self.grid
-        return (g.nx + 1, g.nz), (g.nx, g.nz + 1)
+               self.dem.device_array("pos"), np.array(spacing), np.array(nodes[1]), out)
+        return out.copy_to_host().reshape(shape)
 
     def void_fraction(self, eps_min: float) -> np.ndarray:
-        """eps = 1 - V_solids / V_cell per cell, clipped to [eps_min, 1] (as fluidbed.gas.void_fraction)."""
-        solids = self._scatter(self._volume, 0, self.grid.shape, _CELLS)
+        """eps = 1 - V_solids / V_cell per cell, clipped to [eps_min, 1] (as fluidbed.gas.mapping)."""
+        _, cells, _ = _node_sets(self.grid)
+        solids = self._scatter(self._volume, 0, cells, self.grid.shape)
         return np.clip(1.0 - solids / self.grid.cell_volume, eps_min, 1.0)
 
-    def _gather(self, field, offsets, out, col, scale_by_volume=False, divide_by=None) -> None:
-        g, d = self.grid, self.dem
-        launch(_k_gather, d.n, cuda.to_device(np.ascontiguousarray(field, dtype=np.float64)), d.device_array("pos"),
-               g.dx, offsets[0], g.dz, offsets[1], scale_by_volume, d.device_array("radius"),
-               divide_by is not None, self._volume[:, 0] if divide_by is None else divide_by, out, col)
+    def _gather(self, field, nodes, out, col, scale_by_volume=False, divide_by=None) -> None:
+        d = self.dem
+        spacing = _node_sets(self.grid)[0]
+        values = np.ascontiguousarray(field, dtype=np.float64).reshape(nodes[0])
+        launch(_k_gather, d.n, cuda.to_device(values), d.device_array("pos"), np.array(spacing), np.array(nodes[1]),
+               scale_by_volume, d.device_array("radius"), divide_by is not None,
+               self._volume[:, 0] if divide_by is None else divide_by, out, col)
 
     def cells_to_particles(self, field: np.ndarray, out) -> None:
-        self._gather(field, _CELLS, out.reshape(out.shape[0], 1), 0)
+        self._gather(field, _node_sets(self.grid)[1], out.reshape(out.shape[0], 1), 0)
 
     def faces_to_particles(self, faces, out, scale_by_volume: bool = False, divide_by=None) -> None:
-        u, w = faces
-        self._gather(u, _U_FACES, out, 0, scale_by_volume, divide_by)
-        self._gather(w, _W_FACES, out, 1, scale_by_volume, divide_by)
+        for col, (field, nodes) in enumerate(zip(faces, _node_sets(self.grid)[2])):
+            self._gather(field, nodes, out, col, scale_by_volume, divide_by)
 
     def drag_coefficients(self, law, eps_p, u_p, factor, rho_f, mu, out) -> None:
         d = self.dem
@@ -147,19 +169,18 @@ class CudaParticles:
                factor, rho_f, mu, out)
 
     def spread_drag(self, coef):
-        shape_u, shape_w = self._faces()
         c = coef.reshape(coef.shape[0], 1)
         vel = self.dem.device_array("vel")
-        return ((self._scatter(c, 0, shape_u, _U_FACES), self._scatter(c, 0, shape_w, _W_FACES)),
-                (self._scatter(c, 0, shape_u, _U_FACES, vel, 0), self._scatter(c, 0, shape_w, _W_FACES, vel, 2)))
+        faces = list(zip(_node_sets(self.grid)[2], self.grid.face_shapes, self.grid.axes))
+        return (tuple(self._scatter(c, 0, nodes, shape) for nodes, shape, _ in faces),
+                tuple(self._scatter(c, 0, nodes, shape, vel, axis) for nodes, shape, axis in faces))
 
     def spread_impulse(self, impulse):
-        shape_u, shape_w = self._faces()
-        got_u = self._scatter(impulse, 0, shape_u, _U_FACES)
-        got_w = self._scatter(impulse, 2, shape_w, _W_FACES)
+        faces = zip(_node_sets(self.grid)[2], self.grid.face_shapes, self.grid.axes)
+        got = tuple(self._scatter(impulse, axis, nodes, shape) for nodes, shape, axis in faces)
         total = cuda.to_device(np.zeros(impulse.shape[1]))
         launch(_k_column_sums, self.dem.n, impulse, total)
-        return (got_u, got_w), total.copy_to_host()
+        return got, total.copy_to_host()
 
     def zero(self, array) -> None:
         array.copy_to_device(np.zeros(array.shape))
