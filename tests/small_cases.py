@@ -1,4 +1,17 @@
-"""Case dictionaries shared by the tests."""
+"""Case dictionaries and the example studies' drivers, shared by the tests."""
+
+import importlib.util
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "validation"
+
+
+def example_study(name: str):
+    """The driver ``examples/validation/NAME/run.py`` as a module."""
+    spec = importlib.util.spec_from_file_location(f"{name}_run", EXAMPLES / name / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def small_case_dict(**tables):

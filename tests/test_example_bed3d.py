@@ -1,22 +1,16 @@
 """The 3-D bed study (examples/validation/bed3d/run.py) end to end on a small column of the same glass and K."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
 from fluidbed.case import case_from_dict, load_case
-
-DRIVER = Path(__file__).resolve().parents[1] / "examples" / "validation" / "bed3d" / "run.py"
+from small_cases import example_study
 
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("bed3d_run", DRIVER)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return example_study("bed3d")
 
 
 def test_the_case_file_is_the_issues_bed(study):

@@ -1,24 +1,18 @@
 """The van Wachem study (examples/validation/vanwachem/run.py) end to end on a tiny bed of the same box:
 run, report, continue, analyse again, and a fresh run of a changed case in the sensitivity table."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
 from fluidbed.case import case_from_dict, load_case
 from fluidbed.runner import branch_run
-
-DRIVER = Path(__file__).resolve().parents[1] / "examples" / "validation" / "vanwachem" / "run.py"
+from small_cases import example_study
 
 
 @pytest.fixture(scope="module")
 def vw():
-    spec = importlib.util.spec_from_file_location("vanwachem_run", DRIVER)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return example_study("vanwachem")
 
 
 def _tiny(vw, drag="di_felice"):

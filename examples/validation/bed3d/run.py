@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import json
 import os
 import shlex
 import sys
@@ -43,6 +42,7 @@ from fluidbed.case import load_case
 from fluidbed.correlations import G, bubble_diameter_darton, bubble_rise_velocity, umf_wen_yu
 from fluidbed.io.run_folder import RunFolder
 from fluidbed.machine import load_average, machine_info
+from fluidbed.studies.formatting import write_report_folder
 from fluidbed.runner import ensure_run
 
 HERE = Path(__file__).resolve().parent
@@ -317,10 +317,7 @@ def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_star
     results = {"command": command, "date": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
                "machine": machine_info(), "load_average": load_average(), "run_dir": str(run_dir), "run": run,
                "analysis": analysis, "cost": cost, "figures": names}
-    if (out_dir / "discussion.md").exists():
-        results["discussion"] = (out_dir / "discussion.md").read_text(encoding="utf-8")
-    (out_dir / "README.md").write_text(readme(results), encoding="utf-8")
-    (out_dir / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")
+    write_report_folder(results, out_dir, readme)
     return results
 
 

@@ -38,6 +38,7 @@ from fluidbed.analysis.figures import plot_pressure_spectrum, plot_void_fraction
 from fluidbed.case import CaseError, apply_setting, case_differences, case_from_dict, editable, load_case
 from fluidbed.correlations import G
 from fluidbed.machine import load_average, machine_info
+from fluidbed.studies.formatting import write_report_folder
 from fluidbed.io.run_folder import RunFolder, RunFolderError
 from fluidbed.runner import ensure_run
 from fluidbed.similarity import scale
@@ -368,10 +369,7 @@ def study(case, run_dir: Path, out_dir: Path, t_end: float | None = None, t_star
         "figures": figures(series, out_dir),
     }
     results["same_window"] = same_window(run_dir, analysis, results["sensitivity"], results["cost"])
-    if (out_dir / "discussion.md").exists():
-        results["discussion"] = (out_dir / "discussion.md").read_text(encoding="utf-8")
-    (out_dir / "README.md").write_text(readme(results), encoding="utf-8")
-    (out_dir / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")
+    write_report_folder(results, out_dir, readme)
     return results
 
 

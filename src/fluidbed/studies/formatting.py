@@ -1,10 +1,13 @@
-"""Number formats shared by the studies' Markdown reports."""
+"""Number formats shared by the studies' Markdown reports, and the report folder they write."""
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Callable
+from pathlib import Path
 
-__all__ = ["fraction", "duration", "number", "table_row", "table_head", "with_notes"]
+__all__ = ["fraction", "duration", "number", "table_row", "table_head", "with_notes", "write_report_folder"]
 
 
 def fraction(x: float | None) -> str:
@@ -43,3 +46,14 @@ def with_notes(lines: list[str], heading: str, notes: str | None) -> str:
     if notes:
         lines = [*lines, heading, "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+def write_report_folder(results: dict, out_dir: str | Path, readme: Callable[[dict], str]) -> None:
+    """Write ``README.md`` (``readme(results)``) and ``results.json`` into ``out_dir``; a ``discussion.md`` there
+    (hand-written notes, kept across regenerations) is put into ``results["discussion"]`` first, for the README."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if (out_dir / "discussion.md").exists():
+        results["discussion"] = (out_dir / "discussion.md").read_text(encoding="utf-8")
+    (out_dir / "README.md").write_text(readme(results), encoding="utf-8")
+    (out_dir / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")

@@ -7,10 +7,9 @@ is appended to the README.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from ..formatting import fraction, number, table_head, table_row, with_notes
+from ..formatting import fraction, number, table_head, table_row, with_notes, write_report_folder
 from .reference import THRESHOLDS, TOLERANCE, TRACER_DT, VELOCITY_WINDOW
 
 __all__ = ["write_report"]
@@ -184,9 +183,4 @@ def _readme(results: dict) -> str:
 def write_report(results: dict, out_dir: str | Path) -> None:
     """Write ``README.md`` and ``results.json`` of ``results`` into ``out_dir``; a ``discussion.md`` there
     (hand-written notes, kept across regenerations) is appended to the README."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if (out_dir / "discussion.md").exists():
-        results["discussion"] = (out_dir / "discussion.md").read_text(encoding="utf-8")
-    (out_dir / "README.md").write_text(_readme(results), encoding="utf-8")
-    (out_dir / "results.json").write_text(json.dumps(results, indent=1), encoding="utf-8")
+    write_report_folder(results, out_dir, _readme)
