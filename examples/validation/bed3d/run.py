@@ -70,6 +70,10 @@ DIAMETER_BINS = np.arange(0.04, 0.26, 0.03)
 MIN_TRACK_POINTS = 4
 """A track's rise velocity is fitted over at least this many frames."""
 
+COMPARED_FROM = 0.1
+"""D_b is set against Darton's from this height [m] to 0.8 of the mean bed height: away from the distributor
+(where Darton's D_b goes to 0 with h, a porous plate's idealisation) and from the erupting surface."""
+
 
 # ------------------------------------------------------------------------------------- the numbers
 def _mean_se(values) -> tuple[float | None, float | None, int]:
@@ -138,8 +142,8 @@ def analyse(run_dir: Path, t_start: float) -> dict:
     top = float(signals.mean_bed_height)
     d, u, h = track_velocities(tracks)
     ratio_u = u / bubble_rise_velocity(u0, u_mf, d)
-    per_point = tracks.z < top
-    ratio_d = tracks.diameter[per_point] / bubble_diameter_darton(u0, u_mf, tracks.z[per_point])
+    compared = (tracks.z >= COMPARED_FROM) & (tracks.z < 0.8 * top)
+    ratio_d = tracks.diameter[compared] / bubble_diameter_darton(u0, u_mf, tracks.z[compared])
     crossings = bubble_crossings(tracks, HEIGHT, velocity_window=2)
     area = run.lx * run.depth
     duration = tracks.duration
@@ -259,7 +263,8 @@ def readme(r: dict) -> str:
         "",
         "| quantity | fluidbed | correlation |",
         "|---|---|---|",
-        f"| D_b / Darton (every bubble below the bed surface, mean ± SE) | {_pm(a['diameter_over_darton'], '.3f')} | 1 |",
+        f"| D_b / Darton (every bubble seen at h = {COMPARED_FROM:g} m to 0.8 of the bed height, mean ± SE) | "
+        f"{_pm(a['diameter_over_darton'], '.3f')} | 1 |",
         f"| u_b / Davidson–Harrison ({a['velocity_tracks']} tracks of ≥ {MIN_TRACK_POINTS} frames) | "
         f"{_pm(a['velocity_over_davidson_harrison'], '.3f')} | 1 |",
         f"| bubbles through z = {c['height']:g} m [1/(s m²)] ({c['count']} crossings) | "
