@@ -142,8 +142,13 @@ def analyse(run_dir: Path, t_start: float) -> dict:
     top = float(signals.mean_bed_height)
     d, u, h = track_velocities(tracks)
     ratio_u = u / bubble_rise_velocity(u0, u_mf, d)
-    compared = (tracks.z >= COMPARED_FROM) & (tracks.z < 0.8 * top)
-    ratio_d = tracks.diameter[compared] / bubble_diameter_darton(u0, u_mf, tracks.z[compared])
+    ratio_d = []  # per track: its mean D_b / Darton over its points in the compared range
+    for k in range(tracks.n_tracks):
+        s = tracks.points(k)
+        z = tracks.z[s]
+        compared = (z >= COMPARED_FROM) & (z < 0.8 * top)
+        if compared.any():
+            ratio_d.append(np.mean(tracks.diameter[s][compared] / bubble_diameter_darton(u0, u_mf, z[compared])))
     crossings = bubble_crossings(tracks, HEIGHT, velocity_window=2)
     area = run.lx * run.depth
     duration = tracks.duration
@@ -263,7 +268,7 @@ def readme(r: dict) -> str:
         "",
         "| quantity | fluidbed | correlation |",
         "|---|---|---|",
-        f"| D_b / Darton (every bubble seen at h = {COMPARED_FROM:g} m to 0.8 of the bed height, mean ± SE) | "
+        f"| D_b / Darton (tracks seen at h = {COMPARED_FROM:g} m to 0.8 of the bed height, mean ± SE over tracks) | "
         f"{_pm(a['diameter_over_darton'], '.3f')} | 1 |",
         f"| u_b / Davidson–Harrison ({a['velocity_tracks']} tracks of ≥ {MIN_TRACK_POINTS} frames) | "
         f"{_pm(a['velocity_over_davidson_harrison'], '.3f')} | 1 |",
