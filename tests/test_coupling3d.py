@@ -55,13 +55,15 @@ def _balance_closes(coupling):
     return np.all(np.abs(total) <= 1e-9 * np.abs(balance["particles"]).max())
 
 
-def test_fixed_lattice_pressure_drop_is_ergun():
+@pytest.mark.parametrize("plate", [None, 30.0])
+def test_fixed_lattice_pressure_drop_is_ergun(plate):
     """A frozen simple-cubic lattice of touching spheres, 3 cells high, 3 spheres a cell each way: eps = 1 - pi/6
     in the cells inside, where the pressure gradient is Ergun's; the flow leaves as it came. (Cloud in cell
     spreads the top layer over the cell above, so the drop of the whole bed is not compared: the 2-D gas
-    gives the same drop, test_one_cell_deep_3d_gas_is_the_2d_gas.)"""
+    gives the same drop, test_one_cell_deep_3d_gas_is_the_2d_gas.) Over a distributor plate of 30 Pa (40 % of
+    the bed's drop) the same, with the plenum the plate's drop above the bed's pressure at the plate."""
     u0 = 0.5 * U_MF
-    case = box_case(u0, count=12 * 12 * 9)
+    case = box_case(u0, count=12 * 12 * 9, **({} if plate is None else {"distributor_pressure_drop": plate}))
     scaled = scale(case.model_copy(update={"similarity": case.similarity.model_copy(update={"count_mode": "nominal"})}))
     axes = [D * (0.5 + np.arange(n)) for n in (12, 12, 9)]
     pos = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -76,6 +78,8 @@ def test_fixed_lattice_pressure_drop_is_ergun():
     assert gradient == pytest.approx(ergun_pressure_gradient(u0, eps, D, RHO_F, MU), rel=0.01)
     assert gas.outflow() == pytest.approx(gas.inflow(), rel=1e-8)
     assert _balance_closes(sim.coupling)
+    if plate is not None:
+        assert gas.plenum_pressure - gas.pressure_drop() == pytest.approx(plate, rel=0.02)
 
 
 def test_fluidized_bed_carries_its_weight_and_balances_momentum(packed_bed):
@@ -182,7 +186,6 @@ def test_a_3d_run_writes_its_frames_and_resumes_bit_for_bit(tmp_path, packed_bed
 
 @pytest.mark.parametrize("key, value, allowed", [
     ("wall_friction", True, "false"),
-    ("distributor_pressure_drop", 50.0, "none"),
     ("smoothing_length", 0.01, "0"),
 ])
 def test_case_refuses_what_the_3d_gas_does_not_have(key, value, allowed):

@@ -162,6 +162,40 @@ def test_packed_bed_of_two_columns_splits_the_flow_as_ergun_says():
     assert u_dense < 0.8 * u0  # the dense column takes visibly less: the test can tell a wrong split
 
 
+@pytest.mark.parametrize("plate_share", [0.05, 3.0])
+def test_a_plate_under_a_plenum_shares_the_flow_between_two_columns_as_their_resistance_says(plate_share):
+    """The 2-D solver's plate test (test_gas_solver.py) in 3-D, two cells deep: two packed columns (eps 0.4 and
+    0.5) kept apart by a baffle on one porous plate take the flows F at which the plate's R F and their
+    Ergun drop add up to one plenum pressure, 2 U0 together."""
+    d, u0 = 0.5e-3, 0.2
+    law = drag_law_code("gidaspow")
+    g = Grid3D(8, 2, 24, 0.04, 0.01, 0.12)
+    eps = np.where(g.centres(0)[:, None, None] < 0.02, 0.4, 0.5) * np.ones(g.shape)
+    R = plate_share * ergun_pressure_gradient(u0, 0.45, d, RHO, MU) * g.lz / u0
+    s = GasSolver3D(g, RHO, MU, u0, distributor_resistance=R, side_walls="free_slip", front_back_walls="free_slip",
+                    eps=eps, g=0.0)
+    faces = face_void_fraction_3d(eps)
+    coefficient = np.vectorize(lambda e, slip: beta(law, e, slip, d, RHO, MU))
+    for _ in range(80):
+        B = [coefficient(faces[c], np.abs(q)) for c, q in enumerate((s.u, s.v, s.w))]
+        B[0][4] = 1e12  # the baffle
+        B[2][:, :, 0] *= 0.5  # the half cell above the plate, per full cell volume
+        w_old = s.w.copy()
+        s.step(1e-3, eps, B=tuple(B))
+        if np.abs(s.w - w_old).max() < 1e-9:
+            break
+    else:
+        raise AssertionError("the packed bed did not become steady")
+    flow = faces[2][:, :, 0] * s.w[:, :, 0]
+    assert flow.mean() == pytest.approx(u0, rel=1e-8)
+    dense = brentq(lambda f: R * f + ergun_pressure_gradient(f, 0.4, d, RHO, MU) * g.lz
+                   - R * (2 * u0 - f) - ergun_pressure_gradient(2 * u0 - f, 0.5, d, RHO, MU) * g.lz, 0, 2 * u0)
+    assert flow[:4] == pytest.approx(dense, rel=1e-4)
+    assert flow[4:] == pytest.approx(2 * u0 - dense, rel=1e-4)
+    assert s.plenum_pressure == pytest.approx(R * dense + ergun_pressure_gradient(dense, 0.4, d, RHO, MU) * g.lz,
+                                              rel=1e-4)
+
+
 def test_bad_input_is_named():
     g = Grid3D(3, 3, 4, 0.03, 0.03, 0.04)
     with pytest.raises(ValueError, match="front_back_walls"):

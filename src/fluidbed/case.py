@@ -276,15 +276,13 @@ class Case(_Table):
 
     @model_validator(mode="after")
     def _three_d_gas(self) -> "Case":
-        """The 3-D gas (gas.ny > 1) resolves the front/back walls and has the fixed inflow of the distributor."""
+        """The 3-D gas (gas.ny > 1) resolves the front/back walls and has no void-fraction smoothing yet."""
         g = self.gas
         if g.ny == 1 or not g.enabled:
             return self
         for key, value, bad, allowed in (
                 ("gas.wall_friction", g.wall_friction, g.wall_friction,
                  "false (the 3-D gas resolves the front/back walls)"),
-                ("gas.distributor_pressure_drop", g.distributor_pressure_drop, g.distributor_pressure_drop is not None,
-                 "none (the plate is of the 2-D gas)"),
                 ("gas.smoothing_length", g.smoothing_length, g.smoothing_length > 0.0,
                  "0 (the smoothing is of the 2-D gas)")):
             if bad:

@@ -55,12 +55,13 @@ def gas_solver(scaled: ScaledCase) -> tuple[Grid2D, GasSolver] | tuple[Grid3D, G
     gas, dom = case.gas, case.domain
     jets = [(j.x_min, j.x_max, j.velocity) for j in gas.jets]
     side_walls = gas.side_walls.replace("-", "_")
+    resistance = None if gas.distributor_pressure_drop is None else gas.distributor_pressure_drop / scaled.u0
     if gas.ny > 1:
         grid = Grid3D(gas.nx, gas.ny, gas.nz, dom.lx, dom.ly, dom.lz)
         return grid, GasSolver3D(grid, scaled.gas_density, scaled.gas_viscosity, scaled.u0, jets=jets,
-                                 side_walls=side_walls, front_back_walls=gas.front_back_walls.replace("-", "_"))
+                                 distributor_resistance=resistance, side_walls=side_walls,
+                                 front_back_walls=gas.front_back_walls.replace("-", "_"))
     grid = Grid2D(gas.nx, gas.nz, dom.lx, dom.lz, dom.ly)
-    resistance = None if gas.distributor_pressure_drop is None else gas.distributor_pressure_drop / scaled.u0
     return grid, GasSolver(grid, scaled.gas_density, scaled.gas_viscosity, scaled.u0, jets=jets,
                            distributor_resistance=resistance, side_walls=side_walls, wall_friction=gas.wall_friction)
 

@@ -106,11 +106,12 @@ def solve_pressure(k_u: np.ndarray, k_w: np.ndarray, b: np.ndarray, dx: float, d
     return x if many else x[0]
 
 
-def pressure_matrix_3d(k_x: np.ndarray, k_y: np.ndarray, k_z: np.ndarray, spacing) -> sp.csr_matrix:
+def pressure_matrix_3d(k_x: np.ndarray, k_y: np.ndarray, k_z: np.ndarray, spacing, bottom=None) -> sp.csr_matrix:
     """M = -div(k grad) for cell values (nx, ny, nz), cell index (i ny + j) nz + k, from the face
     coefficients k_x (nx+1, ny, nz), k_y (nx, ny+1, nz), k_z (nx, ny, nz+1) [m^3 s/kg] and the cell
-    sizes (dx, dy, dz) [m]: no flux through the four walls and the bottom (their k is ignored), p' = 0
-    half a cell above the top cell centres. Symmetric positive definite."""
+    sizes (dx, dy, dz) [m]: no flux through the four walls (their k is ignored), p' = 0 half a cell above
+    the top cell centres; through the bottom no flux, or with ``bottom`` (nx, ny) [1/(Pa s)] a flux
+    -bottom p' dz out of each bottom cell (as :func:`pressure_matrix`). Symmetric positive definite."""
     dx, dy, dz = spacing
     nx, ny, nz = k_z.shape[0], k_z.shape[1], k_x.shape[2]
     cx = k_x[1:-1] / dx**2  # (nx-1, ny, nz): cell (i, j, k) with (i+1, j, k)
@@ -124,6 +125,8 @@ def pressure_matrix_3d(k_x: np.ndarray, k_y: np.ndarray, k_z: np.ndarray, spacin
     diag[:, 1:] += cy[:, :-1]
     diag[:, :, 1:] += cz[:, :, :-1]
     diag[:, :, -1] += k_z[:, :, -1] / (dz * 0.5 * dz)
+    if bottom is not None:
+        diag[:, :, 0] += bottom
     n = nx * ny * nz
     bands, offsets = [diag.ravel()], [0]
     for cells, coupling, offset in ((nz, cz, 1), (ny, cy, nz), (nx, cx, ny * nz)):
@@ -142,41 +145,44 @@ class AMGPressureSolver:
     current matrix; ``max_iterations``: the most with a fresh one. After each :meth:`solve`,
     ``iterations`` and ``renewed`` say what it took.
 
-    What the next solve depends on -- the last solution (the start of the next) and the face coefficients
-    the hierarchy was built from -- is its state (:meth:`state_dict`): a solver restored from it rebuilds
-    the same hierarchy, so a run continued from a checkpoint solves exactly as the run that never stopped.
+    What the next solve depends on -- the last solution of each right-hand side (the start of the next) and
+    the matrix the hierarchy was built from -- is its state (:meth:`state_dict`): a solver restored from it
+    rebuilds the same hierarchy, so a run continued from a checkpoint solves exactly as the run that never
+    stopped.
     """
 
     def __init__(self, renew_after: int = 20, max_iterations: int = 500):
         self.renew_after = int(renew_after)
         self.max_iterations = int(max_iterations)
         self._preconditioner = None
-        self._setup = None  # (k_x, k_y, k_z) of the matrix the hierarchy was built from
-        self._last = None
+        self._setup = None  # (k_x, k_y, k_z, bottom) of the matrix the hierarchy was built from
+        self._last = None  # (m, cells): the last solution of each right-hand side
         self.iterations = 0
         self.renewed = False
 
     def _build(self, matrix, coefficients) -> None:
-        """A fresh hierarchy of ``matrix``, the matrix of the face ``coefficients`` (k_x, k_y, k_z)."""
+        """A fresh hierarchy of ``matrix``, the matrix of the ``coefficients`` (k_x, k_y, k_z, bottom)."""
         self._setup = tuple(np.array(k) for k in coefficients)
         self._preconditioner = pyamg.ruge_stuben_solver(matrix).aspreconditioner()
 
     def state_dict(self) -> dict:
-        """The last solution ``last`` (flat) and the hierarchy's coefficients ``setup_k_x``, ``setup_k_y``,
-        ``setup_k_z`` (empty arrays before the first solve)."""
+        """The last solutions ``last`` (m, cells) and the hierarchy's coefficients ``setup_k_x``, ``setup_k_y``,
+        ``setup_k_z``, ``setup_bottom`` (empty arrays before the first solve; bottom zero without one)."""
         empty = np.zeros(0)
-        setup = self._setup or (empty, empty, empty)
+        setup = self._setup or (empty,) * 4
         return {"last": empty if self._last is None else self._last.copy(),
-                **{f"setup_k_{a}": k.copy() for a, k in zip("xyz", setup)}}
+                **{f"setup_{name}": k.copy() for name, k in zip(("k_x", "k_y", "k_z", "bottom"), setup)}}
 
     def load_state_dict(self, state: dict, spacing) -> None:
         """Restore a :meth:`state_dict` of a grid of cell sizes ``spacing`` [m], rebuilding its hierarchy."""
         last = np.array(state["last"], dtype=np.float64)
-        self._last = last if last.size else None
-        setup = [np.array(state[f"setup_k_{a}"], dtype=np.float64) for a in "xyz"]
+        self._last = last.reshape(-1, last.shape[-1]) if last.size else None
+        setup = [np.array(state[f"setup_{name}"], dtype=np.float64) for name in ("k_x", "k_y", "k_z")]
         self._preconditioner = self._setup = None
         if setup[0].size:
-            self._build(pressure_matrix_3d(*setup, spacing), setup)
+            # a state saved before the solver took a plate has no bottom term: its matrix had none
+            setup.append(np.array(state.get("setup_bottom", np.zeros(setup[2].shape[:2])), dtype=np.float64))
+            self._build(pressure_matrix_3d(*setup[:3], spacing, setup[3]), setup)
 
     def _cg(self, matrix, b, x0, atol, maxiter):
         count = [0]
@@ -188,24 +194,36 @@ class AMGPressureSolver:
                      callback=counted)
         return x, info == 0, count[0]
 
-    def solve(self, k_x, k_y, k_z, b: np.ndarray, spacing, atol: float) -> np.ndarray:
-        """p' (nx, ny, nz) with |b - M p'|_2 <= ``atol`` [1/s] (so every cell's residual is within it),
-        started from the last solution. Raises numpy.linalg.LinAlgError when no hierarchy gets there."""
-        matrix = pressure_matrix_3d(k_x, k_y, k_z, spacing)
-        rhs = b.ravel()
-        x0 = self._last if self._last is not None and self._last.shape == rhs.shape else np.zeros_like(rhs)
+    def solve(self, k_x, k_y, k_z, b: np.ndarray, spacing, atol, bottom=None) -> np.ndarray:
+        """p' (nx, ny, nz) with |b - M p'|_2 <= ``atol`` [1/s] (so every cell's residual is within it), M of
+        :func:`pressure_matrix_3d` (``bottom`` as there), started from the last solution. ``b`` may hold several
+        right-hand sides (m, nx, ny, nz), with ``atol`` one for each: the first decides whether the hierarchy is
+        kept, the others are solved with the hierarchy it leaves. Raises numpy.linalg.LinAlgError when no
+        hierarchy gets there."""
+        bottom = np.zeros(k_z.shape[:2]) if bottom is None else np.asarray(bottom, dtype=np.float64)
+        matrix = pressure_matrix_3d(k_x, k_y, k_z, spacing, bottom)
+        many = b.ndim == 4
+        rhs = b.reshape(b.shape[0] if many else 1, -1)
+        tolerances = np.broadcast_to(np.asarray(atol, dtype=np.float64), (rhs.shape[0],))
+        starts = self._last if self._last is not None and self._last.shape == rhs.shape else np.zeros_like(rhs)
         self.renewed = False
         x, converged, iterations = None, False, 0
         if self._preconditioner is not None:
-            x, converged, iterations = self._cg(matrix, rhs, x0, atol, self.renew_after)
+            x, converged, iterations = self._cg(matrix, rhs[0], starts[0], tolerances[0], self.renew_after)
         if not converged:
-            self._build(matrix, (k_x, k_y, k_z))
+            self._build(matrix, (k_x, k_y, k_z, bottom))
             self.renewed = True
-            x, converged, more = self._cg(matrix, rhs, x0, atol, self.max_iterations)
+            x, converged, more = self._cg(matrix, rhs[0], starts[0], tolerances[0], self.max_iterations)
             iterations += more
+        solutions = [x]
+        for j in range(1, rhs.shape[0]):
+            if converged:
+                x, converged, more = self._cg(matrix, rhs[j], starts[j], tolerances[j], self.max_iterations)
+                iterations += more
+                solutions.append(x)
         self.iterations = iterations
         if not converged:
-            raise np.linalg.LinAlgError(f"pressure equation: conjugate gradients did not reach |r| <= {atol:.3e} "
-                                        f"in {self.max_iterations} iterations with a fresh multigrid hierarchy")
-        self._last = x
-        return x.reshape(b.shape)
+            raise np.linalg.LinAlgError(f"pressure equation: conjugate gradients did not reach the tolerance in "
+                                        f"{self.max_iterations} iterations with a fresh multigrid hierarchy")
+        self._last = np.array(solutions)
+        return self._last.reshape(b.shape).copy()

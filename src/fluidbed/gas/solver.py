@@ -281,6 +281,53 @@ def _advection_rates(u, w, m_u, m_w, eps, eps_c, eps_u, eps_w, dx, dz, nu, no_sl
     return worst
 
 
+def check_distributor_resistance(resistance: float | None) -> None:
+    """None (no plate) or a positive, finite plate resistance [Pa s/m]."""
+    if resistance is not None and not (0.0 < resistance < np.inf):
+        raise ValueError(f"distributor_resistance must be positive and finite [Pa s/m], got {resistance}")
+
+
+def plate_faces(x_centres: np.ndarray, jets, shape: tuple[int, ...]) -> np.ndarray:
+    """Mask of the bottom faces (``shape``: (nx,) or (nx, ny)) whose flow follows the plenum: those whose centre x
+    lies in no jet (a jet spans the depth)."""
+    plate = np.ones(x_centres.size, dtype=bool)
+    for x_min, x_max, _ in jets:
+        plate &= ~on_jet(x_centres, x_min, x_max)
+    return np.broadcast_to(plate.reshape((-1,) + (1,) * (len(shape) - 1)), shape).copy()
+
+
+def plenum_correction(solver, w_star, eps_w, deps_dt, B_b, BV_b, dz, divergence, solve):
+    """p' of a projection step through a porous plate from a plenum (module docstring), for the 2-D and the
+    3-D solver alike: ``solver`` has ``plate`` (the mask of the plate's bottom faces), ``distributor_resistance``,
+    ``inflow_superficial``, ``p``, ``rho_f``, ``g``; ``w_star`` the predicted vertical velocities (their bottom
+    faces, [..., 0], are set to the plate's new flow), ``eps_w`` their void fraction, B_b and BV_b the drag
+    terms on the bottom faces, ``dz`` the cell height [m]; ``divergence(w)`` the cell divergence of the fluxes
+    with the vertical velocities ``w``; ``solve(b, bottom)`` the pressure equation with the plate's flux per
+    unit pressure ``bottom`` on the bottom cells, for the right-hand sides b (2, cells). Sets
+    ``solver.plenum_pressure``."""
+    plate = solver.plate
+    eps_b = eps_w[..., 0][plate]
+    R = solver.distributor_resistance + dz * B_b[plate] / eps_b**2  # the plate and the half cell above it
+    q = dz * BV_b[plate] / eps_b - 0.5 * solver.rho_f * solver.g * dz
+    p_old = solver.p[..., 0][plate]
+    bottom_w = w_star[..., 0]  # a view: what is set in it is set in w_star
+    # the flux (P - p^n - p' + q) / R: its p^n and q parts in the right-hand side, its p' part in the matrix
+    bottom_w[plate] = (q - p_old) / R / eps_b
+    rhs = divergence(w_star) + deps_dt
+    bottom = np.zeros(plate.shape)
+    bottom[plate] = 1.0 / (R * dz)  # the plate's flux per unit pressure, into the bottom cells
+    unit = np.zeros(rhs.shape)
+    unit[..., 0] = bottom  # the right-hand side of a unit plenum pressure
+    rhs_p, response = solve(np.stack([-rhs, unit]), bottom)
+    # the plenum pressure that makes the plate's total flow its U0 times its area
+    total = solver.inflow_superficial[plate].sum()
+    P = (total + ((p_old + rhs_p[..., 0][plate] - q) / R).sum()) / ((1.0 - response[..., 0][plate]) / R).sum()
+    solver.plenum_pressure = float(P)
+    p_corr = rhs_p + P * response
+    bottom_w[plate] = (P - p_old - p_corr[..., 0][plate] + q) / R / eps_b
+    return p_corr
+
+
 class GasSolver:
     """Incompressible volume-averaged gas on a staggered Grid2D, projection method, drag implicit.
 
@@ -323,13 +370,9 @@ class GasSolver:
         self.wall_friction = bool(wall_friction)
         self.rtol = float(rtol)
         self.inflow_superficial = inflow_profile(grid.x_centres, grid.dx, u0, jets)
-        if distributor_resistance is not None and not (0.0 < distributor_resistance < np.inf):
-            raise ValueError(f"distributor_resistance must be positive and finite [Pa s/m], got {distributor_resistance}")
+        check_distributor_resistance(distributor_resistance)
         self.distributor_resistance = distributor_resistance
-        # the plate: the faces whose flow follows the plenum (not those of a jet)
-        self.plate = np.ones(grid.nx, dtype=bool)
-        for x_min, x_max, _ in jets:
-            self.plate &= ~on_jet(grid.x_centres, x_min, x_max)
+        self.plate = plate_faces(grid.x_centres, jets, (grid.nx,))  # the faces whose flow follows the plenum
         if distributor_resistance is not None and not self.plate.any():
             raise ValueError("a distributor resistance needs bottom faces outside the jets: the jets cover them all")
         self.plenum_pressure = float("nan")  # P [Pa], set by each step with a distributor resistance
@@ -413,8 +456,11 @@ class GasSolver:
             rhs = self._divergence(eps_u * u_star, eps_w * w_star) + deps_dt
             p_corr = solve_pressure(eps_u * a_u, eps_w * a_w, -rhs, dx, dz)
         else:
-            p_corr = self._plenum_correction(w_star, eps_u * u_star, eps_u * a_u, eps_w, a_w, deps_dt,
-                                             B_w[:, 0], BV_w[:, 0])
+            flux_u = eps_u * u_star
+            p_corr = plenum_correction(
+                self, w_star, eps_w, deps_dt, B_w[:, 0], BV_w[:, 0], dz,
+                divergence=lambda w: self._divergence(flux_u, eps_w * w),
+                solve=lambda b, bottom: solve_pressure(eps_u * a_u, eps_w * a_w, b, dx, dz, bottom=bottom))
         u_new = u_star
         u_new[1:-1] -= a_u[1:-1] * (p_corr[1:] - p_corr[:-1]) / dx
         w_new = w_star
@@ -425,30 +471,6 @@ class GasSolver:
         residual = self._check_continuity(eps_u * u_new, eps_w * w_new, deps_dt, u_new, w_new, p_new)
         self.u, self.w, self.p, self.eps = u_new, w_new, p_new, eps_new
         return residual
-
-    def _plenum_correction(self, w_star, flux_u, k_u, eps_w, a_w, deps_dt, B_b, BV_b):
-        """p' of a step through a plate from a plenum (module docstring), with B_b, BV_b the drag terms on
-        the bottom faces; sets the plate faces of ``w_star`` to their new flow and ``plenum_pressure``."""
-        grid, plate, dz = self.grid, self.plate, self.grid.dz
-        eps_b = eps_w[plate, 0]
-        R = self.distributor_resistance + dz * B_b[plate] / eps_b**2  # the plate and the half cell above it
-        q = dz * BV_b[plate] / eps_b - 0.5 * self.rho_f * self.g * dz
-        p_old = self.p[plate, 0]
-        # the flux (P - p^n - p' + q) / R: its p^n and q parts in the right-hand side, its p' part in the matrix
-        w_star[plate, 0] = (q - p_old) / R / eps_b
-        rhs = self._divergence(flux_u, eps_w * w_star) + deps_dt
-        bottom = np.zeros(grid.nx)
-        bottom[plate] = 1.0 / (R * dz)  # the plate's flux per unit pressure, into the bottom cells
-        unit = np.zeros(grid.shape)
-        unit[:, 0] = bottom  # the right-hand side of a unit plenum pressure
-        rhs_p, response = solve_pressure(k_u, eps_w * a_w, np.stack([-rhs, unit]), grid.dx, dz, bottom=bottom)
-        # the plenum pressure that makes the plate's total flow its U0 times its width
-        total = self.inflow_superficial[plate].sum()
-        P = (total + ((p_old + rhs_p[plate, 0] - q) / R).sum()) / ((1.0 - response[plate, 0]) / R).sum()
-        self.plenum_pressure = float(P)
-        p_corr = rhs_p + P * response
-        w_star[plate, 0] = (P - p_old - p_corr[plate, 0] + q) / R / eps_b
-        return p_corr
 
     def _divergence(self, flux_u, flux_w):
         """Cell divergence [1/s] of face fluxes eps_f u (nx+1, nz), eps_f w (nx, nz+1)."""

@@ -18,7 +18,9 @@ of the continuity scale; the continuity check after the step is the same as in 2
 Boundaries:
 
 * bottom (distributor, z = 0): superficial velocity eps w = U0, overridden on the faces whose centre
-  lies in a jet's [x_min, x_max] (across the whole depth); tangential u = v = 0;
+  lies in a jet's [x_min, x_max] (across the whole depth); tangential u = v = 0. Or a porous plate under
+  a plenum (a distributor resistance), as in the 2-D solver: the two right-hand sides of its pressure
+  equation (the step's and a unit plenum pressure's) are solved with one multigrid hierarchy;
 * top (z = lz): pressure outlet, p = 0 on the face, zero normal gradient of u, v, w above;
 * side walls (x = 0, lx) and front/back walls (y = 0, ly): no flow through them; the tangential
   velocities no-slip (zero on the wall, half a cell from the first face) or free-slip (no shear
@@ -35,8 +37,8 @@ import numpy as np
 
 from .grid import Grid3D
 from .pressure import AMGPressureSolver
-from .solver import (GasSolverDivergence, check_finite, check_gas_parameters, checked_state, checked_void_fraction,
-                     face_array, inflow_profile)
+from .solver import (GasSolverDivergence, check_distributor_resistance, check_finite, check_gas_parameters,
+                     checked_state, checked_void_fraction, face_array, inflow_profile, plate_faces, plenum_correction)
 
 __all__ = ["GasSolver3D", "face_void_fraction_3d"]
 
@@ -120,7 +122,8 @@ class GasSolver3D:
     Parameters (SI): grid; rho_f gas density [kg/m^3]; mu viscosity [Pa s]; u0 superficial inflow velocity
     through the distributor [m/s]; jets: iterable of (x_min, x_max, U) [m, m, m/s], superficial velocity U
     on the bottom faces whose centre x lies in [x_min, x_max] (all y; later jets win where they overlap);
-    side_walls (x = 0, lx) and front_back_walls (y = 0, ly): "no_slip" or "free_slip"; g: gravity
+    distributor_resistance: None or R > 0 [Pa s/m], a porous plate under a plenum as in the 2-D solver
+    (:class:`fluidbed.gas.solver.GasSolver`); side_walls (x = 0, lx) and front_back_walls (y = 0, ly): "no_slip" or "free_slip"; g: gravity
     [m/s^2] along -z; eps: initial void fraction (nx, ny, nz), default 1; rtol: allowed continuity
     residual, relative to the largest flux divergence term.
 
@@ -130,9 +133,11 @@ class GasSolver3D:
     iterations.
     """
 
-    def __init__(self, grid: Grid3D, rho_f: float, mu: float, u0: float, jets=(), side_walls: str = "no_slip",
+    def __init__(self, grid: Grid3D, rho_f: float, mu: float, u0: float, jets=(),
+                 distributor_resistance: float | None = None, side_walls: str = "no_slip",
                  front_back_walls: str = "no_slip", g: float = 9.81, eps=None, rtol: float = 1e-8):
         check_gas_parameters(grid.nz, rho_f, mu, side_walls=side_walls, front_back_walls=front_back_walls)
+        check_distributor_resistance(distributor_resistance)
         self.grid = grid
         self.rho_f = float(rho_f)
         self.mu = float(mu)
@@ -142,6 +147,11 @@ class GasSolver3D:
                       NO_SLIP if front_back_walls == "no_slip" else FREE_SLIP)
         inflow = inflow_profile(grid.centres(0), grid.spacing[0], u0, jets)
         self.inflow_superficial = np.repeat(inflow[:, None], grid.ny, axis=1)
+        self.distributor_resistance = distributor_resistance
+        self.plate = plate_faces(grid.centres(0), jets, (grid.nx, grid.ny))  # the faces whose flow follows the plenum
+        if distributor_resistance is not None and not self.plate.any():
+            raise ValueError("a distributor resistance needs bottom faces outside the jets: the jets cover them all")
+        self.plenum_pressure = float("nan")  # P [Pa], set by each step with a distributor resistance
         self.eps = np.ones(grid.shape) if eps is None else checked_void_fraction(eps, grid.shape)
         eps_w = face_void_fraction_3d(self.eps)[2]
         self.u = np.zeros(grid.face_shape(0))
@@ -266,12 +276,20 @@ class GasSolver3D:
         check_finite(pressure_equation_rhs=rhs)
         scale = self._continuity_scale(fluxes, deps_dt)
         k = [eps_f[c] * a[c] for c in range(3)]
-        p_corr = self.pressure_solver.solve(*k, -rhs, grid.spacing, atol=PRESSURE_TOLERANCE * self.rtol * scale)
-        new = []
-        for c in range(3):
-            q = star[c] - a[c] * self._gradient(p_corr, c)
-            self._set_boundary(q, c, eps_f[c])
-            new.append(q)
+        atol = PRESSURE_TOLERANCE * self.rtol * scale
+        if self.distributor_resistance is None:
+            p_corr = self.pressure_solver.solve(*k, -rhs, grid.spacing, atol=atol)
+        else:
+            # the plenum pressure P multiplies the unit response: its residual is held to atol / P (of the size
+            # of the bed's pressure and the plate's drop), each half of the continuity tolerance
+            size = max(np.abs(self.p[:, :, 0]).max() + self.distributor_resistance * self.inflow_superficial.max(), 1.0)
+            p_corr = plenum_correction(
+                self, star[2], eps_f[2], deps_dt, B[2][:, :, 0], BV[2][:, :, 0], grid.spacing[2],
+                divergence=lambda w: self._divergence([fluxes[0], fluxes[1], eps_f[2] * w]),
+                solve=lambda b, bottom: self.pressure_solver.solve(*k, b, grid.spacing, [0.5 * atol, 0.5 * atol / size],
+                                                                   bottom=bottom))
+        # (the gradient is zero on the wall and bottom faces: the correction keeps their values)
+        new = [star[c] - a[c] * self._gradient(p_corr, c) for c in range(3)]
         p_new = self.p + p_corr
         residual = self._check_continuity([eps_f[c] * new[c] for c in range(3)], deps_dt, new, p_new)
         self.u, self.v, self.w = new
@@ -279,7 +297,8 @@ class GasSolver3D:
         return residual
 
     def _set_boundary(self, q, c, eps_f_c):
-        """No flow through the walls; the inflow on the bottom faces of w."""
+        """No flow through the walls; the inflow on the bottom faces of w (through a plate: the plate's faces
+        then follow the plenum, :func:`fluidbed.gas.solver.plenum_correction`)."""
         if c == 2:
             q[:, :, 0] = self.inflow_superficial / eps_f_c[:, :, 0]
         else:
