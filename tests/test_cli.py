@@ -480,7 +480,7 @@ def test_a_fixed_gas_step_above_the_gas_stability_limit_is_refused(tmp_path, cap
         rc, _, err = cli(capsys, "run", path, "-o", tmp_path / "run")
         assert rc == 2
         assert_one_line(err, f"gas.coupling_interval = {n}: a gas step of {n} DEM steps", "above the gas stability "
-                             f"limit", f"(allowed: 0, the gas step chosen from the CFL number, or 1 to {n_max})")
+                             "limit", f"(allowed: 0, the gas step chosen from the CFL number, or 1 to {n_max})")
     assert not (tmp_path / "run").exists()
 
 

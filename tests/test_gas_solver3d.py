@@ -62,6 +62,16 @@ def test_pressure_matrix_of_a_one_cell_deep_slab_is_the_2d_matrix_and_amg_meets_
     assert solver.renewed
     solver.solve(*k, b * 1.01, (0.1, 0.2, 0.125), atol=1e-10)  # a nearby system: the kept hierarchy serves
     assert not solver.renewed
+    # its state restores the same solve, bit for bit; so does a state saved before the solver took a plate
+    # (one right-hand side's start, flat, and no bottom term)
+    state = solver.state_dict()
+    older = dict(state, last=state["last"][0])
+    del older["setup_bottom"]
+    again = solver.solve(*k, b * 1.02, (0.1, 0.2, 0.125), atol=1e-10)
+    for saved in (state, older):
+        restored = AMGPressureSolver()
+        restored.load_state_dict(saved, (0.1, 0.2, 0.125))
+        assert np.array_equal(restored.solve(*k, b * 1.02, (0.1, 0.2, 0.125), atol=1e-10), again)
 
 
 def _random_box(rng, walls):
