@@ -158,6 +158,7 @@ def analyse(run_dir: Path, t_start: float) -> dict:
     return {
         "t_start": t_start, "t_end": float(run.gas_time[-1]), "duration": duration, "u0": u0, "u_mf": u_mf,
         "frames": tracks.n_frames, "tracks": tracks.n_tracks, "bubbles_detected": int(tracks.track_id.size),
+        "smallest_diameter": float(np.cbrt(6.0 * MIN_CELLS * cell / np.pi)),
         "mean_bed_height": top,
         "diameter_profile": diameter_profile(tracks, u0, u_mf, top),
         "diameter_over_darton": _mean_se(ratio_d)[:2],
@@ -190,6 +191,8 @@ def figures(run_dir: Path, a: dict, out_dir: Path) -> list[str]:
                 yerr=[r["diameter_se"] or 0.0 for r in prof], fmt="o", label="fluidbed, K = 32 (mean ± SE of tracks)")
     h = np.linspace(0.0, a["mean_bed_height"], 100)
     ax.plot(h, bubble_diameter_darton(a["u0"], a["u_mf"], h), "k-", label="Darton et al. (1977)")
+    ax.axhline(a["smallest_diameter"], color="0.5", ls="--", lw=1,
+               label=f"the smallest bubble counted ({MIN_CELLS} cells)")
     ax.set(xlabel="height above the distributor h [m]", ylabel="bubble diameter D_b [m]",
            title="equivalent-volume bubble diameter against height")
     ax.legend(fontsize=8)
@@ -263,7 +266,8 @@ def readme(r: dict) -> str:
         f"{r['machine']['cpu']} ({r['machine']['cores']} cores, load average {r['load_average']}).",
         "",
         f"U0 = {a['u0']:.4g} m/s, U_mf = {a['u_mf']:.4g} m/s (Wen–Yu); bubbles: ε ≥ {THRESHOLD:g}, at least "
-        f"{MIN_CELLS} cells, {a['tracks']} tracks of {a['bubbles_detected']} detections; mean bed height "
+        f"{MIN_CELLS} cells (D_b ≥ {a['smallest_diameter']:.3f} m), {a['tracks']} tracks of {a['bubbles_detected']} "
+        f"detections; mean bed height (99 % of the particle tops below it) "
         f"{a['mean_bed_height']:.3f} m.",
         "",
         "| quantity | fluidbed | correlation |",
