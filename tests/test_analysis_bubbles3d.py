@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fluidbed.analysis.bubbles3d import detect_bubbles_3d, track_run_bubbles_3d
+from fluidbed.analysis import analyze_run, format_summary_table
 from fluidbed.analysis.statistics import bubble_crossings
 from fluidbed.analysis.tracking import track_bubbles
 from fluidbed.gas.grid import Grid3D
@@ -88,18 +89,39 @@ def test_coalescence_ends_the_tracks():
     assert np.nanmax(np.abs(tracks.u_z - 0.2)) < 0.06
 
 
-def test_a_run_folders_bubbles_are_tracked_from_its_frames(tmp_path):
-    """track_run_bubbles_3d reads a 3-D run's frames.h5 (written as a run writes it) from t_start on."""
+def _rising_sphere_run(folder, u, dt=0.01, frames=25):
+    """A frames.h5 as a 3-D run writes it: a sphere of 0.06 m rising at ``u`` [m/s] from z = 0.06 m."""
     grid = Grid3D(*N, *(n * H for n in N))
-    frames = FrameFile(tmp_path / "frames.h5")
-    frames.create({}, grid=grid)
-    dt, u = 0.01, 0.5
-    for n in range(25):
+    file = FrameFile(folder / "frames.h5")
+    file.create({}, grid=grid)
+    for n in range(frames):
         eps = sphere_field([(0.1, 0.1, 0.06 + u * n * dt, 0.06)], bed_height=0.35)
         zero = {name: np.zeros(shape) for name, shape in zip(grid.velocity_names, grid.face_shapes)}
-        frames.write("gas", n, time=n * dt, eps=eps, p=np.zeros(N), **zero)
-    frames.close()
+        file.write("gas", n, time=n * dt, eps=eps, p=np.zeros(N), **zero)
+    file.close()
+
+
+def test_a_run_folders_bubbles_are_tracked_from_its_frames(tmp_path):
+    """track_run_bubbles_3d reads a 3-D run's frames.h5 (written as a run writes it) from t_start on."""
+    u = 0.5
+    _rising_sphere_run(tmp_path, u)
     tracks = track_run_bubbles_3d(tmp_path, t_start=0.05)
     assert tracks.n_tracks == 1 and tracks.time[0] == pytest.approx(0.05)
     assert np.nanmean(tracks.u_z) == pytest.approx(u, rel=0.02)
     assert tracks.diameter == pytest.approx(0.06, rel=0.03)
+
+
+def test_the_analysis_of_a_3d_run_counts_the_whole_beds_bubbles(tmp_path):
+    """fluidbed analyze of a 3-D run: beside the mid-depth slice's statistics, the crossings of the whole bed's
+    bubbles per second and square metre, with their equivalent-volume diameter and rise velocity."""
+    u = 0.5
+    _rising_sphere_run(tmp_path, u)
+    summary = analyze_run(tmp_path, height=0.15, min_diameter=0.04, u0=0.3, u_mf=0.1, t_start=0.0, figures=False,
+                          movie=False)
+    b3 = summary["bubbles_3d"]
+    assert b3["count"] == 1 and b3["duration"] == pytest.approx(0.24)
+    assert b3["frequency_per_area"] == pytest.approx(1 / (0.24 * 0.2 * 0.2))
+    assert b3["mean_diameter"] == pytest.approx(0.06, rel=0.03)
+    assert b3["mean_rise_velocity"] == pytest.approx(u, rel=0.05)
+    assert any("`bubbles_3d`" in note for note in summary["notes"])
+    assert "bubbles of the whole 3-D bed" in format_summary_table(summary)

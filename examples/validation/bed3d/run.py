@@ -5,7 +5,8 @@ a 3-D gas of 30 mm cells) into a run folder -- resumably: the same command conti
 signal stopped, a longer ``--t-end`` continues a finished one -- and reports, from ``--t-start`` on:
 
 - the bubbles of the 3-D void fraction (eps >= 0.8, 26-connected, not joined to the freeboard; at least
-  ``MIN_CELLS`` cells), tracked from frame to frame (:func:`fluidbed.analysis.track_run_bubbles_3d`);
+  ``MIN_CELLS`` cells, the analysis's default: two 30 mm cells, D_b >= 0.047 m), tracked from frame to frame
+  (:func:`fluidbed.analysis.track_run_bubbles_3d`);
 - their equivalent-volume diameter against the height, D_b(h), beside Darton et al. (1977),
   D_b = 0.54 (U0 - U_mf)^0.4 h^0.8 g^-0.2 (a porous plate);
 - their rise velocity (a straight line through each track's heights) against Davidson and Harrison's
@@ -37,6 +38,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from fluidbed.analysis import bubble_crossings, load_run, run_bed_signals, track_run_bubbles_3d
+from fluidbed.analysis.bubbles3d import MIN_CELLS
 from fluidbed.analysis.data import iter_gas_frames
 from fluidbed.case import load_case
 from fluidbed.correlations import G, bubble_diameter_darton, bubble_rise_velocity, umf_wen_yu
@@ -54,9 +56,6 @@ T_START = 3.0
 
 THRESHOLD = 0.8
 """Void fraction at and above which a cell is bubble [-]."""
-
-MIN_CELLS = 2
-"""The smallest bubble counted, in cells (two 30 mm cells: D_b >= 0.047 m)."""
 
 HEIGHT = 0.3
 """The plane through which the bubble frequency is counted [m]."""
@@ -137,7 +136,7 @@ def analyse(run_dir: Path, t_start: float) -> dict:
     u0 = float(g["u0"])
     u_mf = float(umf_wen_yu(p["diameter"], p["density"], g["density"], g["viscosity"]))
     cell = float(np.prod([run.dx, run.y_c[1] - run.y_c[0], run.dz]))
-    tracks = track_run_bubbles_3d(run_dir, THRESHOLD, t_start=t_start, min_volume=MIN_CELLS * cell - 1e-12)
+    tracks = track_run_bubbles_3d(run_dir, THRESHOLD, t_start=t_start)
     signals = run_bed_signals(run, t_start)
     top = float(signals.mean_bed_height)
     d, u, h = track_velocities(tracks)

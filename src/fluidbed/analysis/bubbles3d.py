@@ -23,7 +23,7 @@ from scipy import ndimage
 from .data import iter_gas_frames, load_run
 from .tracking import BubbleTracker, TrackSet
 
-__all__ = ["BubbleFrame3D", "detect_bubbles_3d", "track_run_bubbles_3d"]
+__all__ = ["BubbleFrame3D", "detect_bubbles_3d", "track_run_bubbles_3d", "MIN_CELLS"]
 
 TWENTY_SIX_CONNECTED = np.ones((3, 3, 3), dtype=bool)
 
@@ -90,15 +90,23 @@ def detect_bubbles_3d(eps: np.ndarray, centres, threshold: float = 0.8, *, min_v
                          spacing=spacing, labels=labels if keep_labels else None)
 
 
+MIN_CELLS = 2
+"""The smallest bubble a run's analysis counts by default, in gas cells."""
+
+
 def track_run_bubbles_3d(run_dir: str | Path, threshold: float = 0.8, *, t_start: float = 0.0,
-                         min_volume: float = 0.0, max_speed: float = 3.0, area_ratio_max: float = 1.5) -> TrackSet:
-    """The bubbles of a 3-D run's gas frames from ``t_start`` [s] on, detected (:func:`detect_bubbles_3d`) and
-    tracked (:class:`fluidbed.analysis.tracking.BubbleTracker`; ``area_ratio_max`` bounds the volume ratio of
-    a match), frame by frame so that a long run need not fit in memory."""
+                         min_volume: float | None = None, max_speed: float = 3.0,
+                         area_ratio_max: float = 1.5) -> TrackSet:
+    """The bubbles of a 3-D run's gas frames from ``t_start`` [s] on, detected (:func:`detect_bubbles_3d`; at
+    least ``min_volume`` [m^3], default :data:`MIN_CELLS` cells) and tracked
+    (:class:`fluidbed.analysis.tracking.BubbleTracker`; ``area_ratio_max`` bounds the volume ratio of a
+    match), frame by frame so that a long run need not fit in memory."""
     run = load_run(run_dir, gas=False, particles=False)
     if run.y_c is None:
         raise ValueError(f"{run_dir}: not a run of a 3-D gas (its frames have no y_centres)")
     centres = (run.x_c, run.y_c, run.z_c)
+    if min_volume is None:
+        min_volume = MIN_CELLS * float(np.prod([c[1] - c[0] for c in centres])) * (1.0 - 1e-9)
     start = int(np.searchsorted(run.gas_time, t_start - 1e-9))
     tracker = BubbleTracker(max_speed=max_speed, area_ratio_max=area_ratio_max)
     for n, t, fields in iter_gas_frames(run_dir, start=start, whole=True):

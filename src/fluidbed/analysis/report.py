@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .bubbles import BUBBLE_COLUMNS, bed_surface_height, bubble_table, detect_bubbles
+from .bubbles3d import MIN_CELLS, track_run_bubbles_3d
 from .data import case_value, iter_gas_frames, load_run, read_particle_frames
 from .flow import (
     STARTUP_TOLERANCE,
@@ -82,6 +83,31 @@ def _pick_series(n_frames: int, dt_frame: float, n_panels: int = 6, spacing_s: f
     last = n_frames - 1
     idx = [last - step * j for j in range(n_panels)]
     return sorted(i for i in idx if i >= 0)
+
+
+def _bubbles_3d(run, threshold, t_start, height, min_diameter, velocity_window, area_ratio_max, max_speed) -> dict:
+    """The bubbles of a 3-D run's whole bed (:func:`fluidbed.analysis.bubbles3d.track_run_bubbles_3d`) that cross
+    ``height`` upwards with an equivalent-volume diameter >= ``min_diameter``: their number per second and
+    square metre of bed, mean diameter and rise velocity with standard errors."""
+    tracks = track_run_bubbles_3d(run.run_dir, threshold, t_start=t_start or 0.0, max_speed=max_speed,
+                                  area_ratio_max=area_ratio_max)
+    cross = bubble_crossings(tracks, height, velocity_window=velocity_window)
+    kept = cross[cross["diameter"] >= min_diameter]
+    duration, area = tracks.duration, run.lx * run.depth
+    n = int(kept.size)
+
+    def mean_se(v):
+        return (float(v.mean()) if v.size else None, float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else None)
+
+    d, d_se = mean_se(kept["diameter"])
+    u, u_se = mean_se(kept["u_b"])
+    per_area = duration * area if duration > 0 else None
+    return {"threshold": threshold, "height": height, "min_diameter": min_diameter, "min_cells": MIN_CELLS,
+            "duration": duration, "bed_area": area, "n_tracks": tracks.n_tracks, "n_frames": tracks.n_frames,
+            "n_crossings_all": int(cross.size), "count": n, "mean_diameter": d, "mean_diameter_se": d_se,
+            "mean_rise_velocity": u, "mean_rise_velocity_se": u_se,
+            "frequency_per_area": None if per_area is None else n / per_area,
+            "frequency_per_area_se": None if per_area is None else np.sqrt(n) / per_area}
 
 
 def analyze_run(
@@ -271,6 +297,11 @@ def analyze_run(
         if b is not None and b["n_crossings_all"] == 0:
             notes.append(f"no bubble crossed z = {height:g} m ({int(tracks.track_id.size)} bubbles at eps >= "
                          f"{threshold:g} detected in {tracks.n_frames} frames)")
+        if run.y_c is not None:
+            summary["bubbles_3d"] = _bubbles_3d(run, threshold, t_used, height, min_diameter, velocity_window,
+                                                area_ratio_max, max_speed)
+            notes.append("a 3-D gas: `bubbles` are those of its vertical slice at mid-depth (per metre of the "
+                         "slice's width), `bubbles_3d` those of the whole bed (per square metre of its area)")
     else:
         notes.append("no gas frames: no bubble analysis")
 

@@ -55,6 +55,15 @@ def format_summary_table(summary: dict) -> str:
             else:
                 why = f"U0 = {u0:.3g} m/s is not above U_mf = {u_mf:.3g} m/s: no excess gas"
             lines.append(f"  (no consistency ratio: {why})")
+        b3 = summary.get("bubbles_3d")
+        if b3:
+            lines.append(f"bubbles of the whole 3-D bed (eps >= {b3['threshold']:g}, at least {b3['min_cells']} cells; "
+                         f"{b3['count']} of {b3['n_crossings_all']} crossings of z = {b3['height']:.3g} m pass the "
+                         f"size filter):")
+            for label, key, dec in (("mean bubble diameter [m]", "mean_diameter", 3),
+                                    ("mean rise velocity [m/s]", "mean_rise_velocity", 2),
+                                    ("bubble frequency [1/(s m²)]", "frequency_per_area", 1)):
+                lines.append(f"  {label:<30}{_fmt(b3[key], b3[key + '_se'], fixed=dec):>18}{b3['count']:>6}")
         for thr, o in (summary.get("bubbles_other_thresholds") or {}).items():
             if o:
                 lines.append(
