@@ -12,6 +12,8 @@ from fluidbed.correlations import ergun_pressure_gradient, umf_wen_yu
 from fluidbed.coupling import GasCoupling
 from fluidbed.gas.grid import Grid3D
 from fluidbed.gas.solver3d import GasSolver3D
+from fluidbed.gas.void_fraction import CellSmoother
+from fluidbed.gas.void_fraction3d import interpolate_cells_to_particles_3d, void_fraction_3d
 from fluidbed.io.frames import read_frames
 from fluidbed.io.vtk import VTKWriter
 from fluidbed.reporters import FrameReporter
@@ -184,12 +186,26 @@ def test_a_3d_run_writes_its_frames_and_resumes_bit_for_bit(tmp_path, packed_bed
         assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("key, value, allowed", [
-    ("wall_friction", True, "false"),
-    ("smoothing_length", 0.01, "0"),
-])
-def test_case_refuses_what_the_3d_gas_does_not_have(key, value, allowed):
+def test_case_refuses_the_hele_shaw_stand_in_for_walls_the_3d_gas_resolves():
     data = box_case(0.5).model_dump()
-    data["gas"][key] = value
-    with pytest.raises(CaseError, match=rf"gas\.{key} = .* with gas\.ny = 4: allowed with a 3-D gas: {allowed}"):
+    data["gas"]["wall_friction"] = True
+    with pytest.raises(CaseError, match=r"gas\.wall_friction = true with gas\.ny = 4: allowed with a 3-D gas: false"):
         case_from_dict(data)
+
+
+def test_smoothed_void_fraction_in_3d_is_what_the_gas_and_the_drag_see(packed_bed):
+    """gas.smoothing_length on the 3-D grid: the gas's eps is the trilinear cloud-in-cell field filtered over the
+    length (the solids volume kept), the drag at the particles sees it, and the momentum exchanged balances."""
+    sim = Simulation(scale(box_case(2.0 * U_MF, smoothing_length=2 * D)), bed=packed_bed)
+    sim.run(0.05)
+    while sim.coupling.in_gas_step:
+        sim.advance()
+    assert _balance_closes(sim.coupling)
+    dem, grid = sim.dem, sim.grid
+    raw = void_fraction_3d(dem.pos, dem.radius, grid, eps_min=0.0)
+    smooth = CellSmoother(grid, 2 * D)(raw)
+    assert sim.coupling.void_fraction() == pytest.approx(np.clip(smooth, 0.3, 1.0), abs=1e-12)
+    assert np.sum(1 - smooth) == pytest.approx(np.sum(1 - raw), rel=1e-12)
+    sim.coupling.advance(move_particles=False)
+    eps_p = sim.coupling.particles.to_host(sim.coupling.eps_p)
+    assert eps_p == pytest.approx(interpolate_cells_to_particles_3d(sim.gas.eps, dem.pos, grid), abs=1e-12)

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fluidbed.gas.grid import Grid2D
+from fluidbed.gas.grid import Grid2D, Grid3D
 from fluidbed.gas.void_fraction import (
     CellSmoother,
     interpolate_cells_to_particles,
@@ -202,3 +202,26 @@ def test_smoothing_refuses_a_length_that_is_not_positive_and_a_field_of_another_
         CellSmoother(GRID, 0.0)
     with pytest.raises(ValueError, match="field must have shape"):
         CellSmoother(GRID, 0.01)(np.zeros((7, 10)))
+
+
+def test_smoothing_on_a_3d_grid_acts_along_each_axis_with_its_cell_size():
+    """On a 3-D grid one cell deep the smoother is the 2-D one; on a 3-D grid a plane of solids spreads along
+    its normal with that axis's cell size, and the total is kept."""
+    length = 0.012
+    deep = Grid3D(GRID.nx, 1, GRID.nz, GRID.lx, GRID.depth, GRID.lz)
+    field = np.random.default_rng(3).uniform(0.3, 1.0, GRID.shape)
+    assert CellSmoother(deep, length)(field[:, None, :])[:, 0, :] == pytest.approx(CellSmoother(GRID, length)(field),
+                                                                                   rel=1e-13)
+    grid = Grid3D(7, 6, 11, 0.07, 0.09, 0.22)
+    smoother = CellSmoother(grid, length)
+    for axis, h in enumerate(grid.spacing):
+        plane = np.zeros(grid.shape)
+        index = [slice(None)] * 3
+        index[axis] = 3
+        plane[tuple(index)] = 1.0
+        smooth = smoother(plane)
+        assert np.ptp(smooth[tuple(index)]) == pytest.approx(0.0, abs=1e-12)  # uniform in the plane
+        profile = np.moveaxis(smooth, axis, 0)[:, 0, 0]
+        e = (length / h) ** 2  # the row of the plane in (1 - L^2 lap): with another axis's h it would not hold
+        assert (1 + 2 * e) * profile[3] - e * (profile[2] + profile[4]) == pytest.approx(1.0, rel=1e-9)
+        assert smooth.sum() == pytest.approx(plane.sum(), rel=1e-12)

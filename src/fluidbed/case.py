@@ -276,17 +276,11 @@ class Case(_Table):
 
     @model_validator(mode="after")
     def _three_d_gas(self) -> "Case":
-        """The 3-D gas (gas.ny > 1) resolves the front/back walls and has no void-fraction smoothing yet."""
+        """The 3-D gas (gas.ny > 1) resolves the front/back walls: no Hele-Shaw stand-in for them."""
         g = self.gas
-        if g.ny == 1 or not g.enabled:
-            return self
-        for key, value, bad, allowed in (
-                ("gas.wall_friction", g.wall_friction, g.wall_friction,
-                 "false (the 3-D gas resolves the front/back walls)"),
-                ("gas.smoothing_length", g.smoothing_length, g.smoothing_length > 0.0,
-                 "0 (the smoothing is of the 2-D gas)")):
-            if bad:
-                raise ValueError(f"{key} = {_value(value)} with gas.ny = {g.ny}: allowed with a 3-D gas: {allowed}")
+        if g.ny > 1 and g.enabled and g.wall_friction:
+            raise ValueError(f"gas.wall_friction = true with gas.ny = {g.ny}: allowed with a 3-D gas: false (the 3-D "
+                             f"gas resolves the front/back walls)")
         return self
 
     @model_validator(mode="after")

@@ -114,7 +114,7 @@ class GasCoupling:
     gas solver of that grid (:class:`GasSolver`, :class:`GasSolver3D`), the drag law name, the
     diameter ratio d_drag/d, the void-fraction floor, the number of DEM steps per gas
     step (0: from the gas step's stability bound at ``GAS_CFL``, at most ``max_substeps``),
-    the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is; 2-D only), and the
+    the void fraction's smoothing length [m] (0: the cloud-in-cell field as it is), and the
     particle side of the coupling (the device's, :meth:`fluidbed.device.Device.particles`; default
     :class:`CpuParticles`).
 
@@ -126,8 +126,6 @@ class GasCoupling:
     def __init__(self, dem: DEMSystem, grid: Grid2D | Grid3D, solver: GasSolver | GasSolver3D, drag: str,
                  drag_diameter_factor: float, eps_min: float, coupling_interval: int = 0,
                  max_substeps: int = 100, smoothing_length: float = 0.0, particles=None):
-        if smoothing_length > 0.0 and isinstance(grid, Grid3D):
-            raise ValueError("the void-fraction smoothing (smoothing_length > 0) is of the 2-D grid only")
         self.dem = dem
         self.grid = grid
         self.solver = solver

@@ -68,6 +68,11 @@ class Grid2D:
         return self.lz / self.nz
 
     @property
+    def spacing(self) -> tuple[float, float]:
+        """Cell sizes along the grid's axes, (dx, dz) [m]."""
+        return (self.dx, self.dz)
+
+    @property
     def cell_volume(self) -> float:
         """Cell volume dx dz depth [m^3]."""
         return self.dx * self.dz * self.depth

@@ -149,7 +149,7 @@ class CellSmoother:
 
         φ_s − L² ∇² φ_s = φ,
 
-    ∇² the five-point Laplacian of the cells with no flux through the walls. Its kernel on an unbounded
+    ∇² the five-point (seven-point on a 3-D grid) Laplacian of the cells with no flux through the walls. Its kernel on an unbounded
     line is exp(−|x|/L) / (2L) (variance 2 L²); on the cells a unit value spreads as r^|i| with
     r = exp(−a), cosh a = 1 + dx² / (2 L²). The rows and the columns of the operator sum to one, so
     the filter keeps a uniform field, keeps the total Σ φ to round-off, and takes each φ_s as a
@@ -159,26 +159,28 @@ class CellSmoother:
     J. Comput. Phys. 238, 1-31). The sparse LU is factorised once per grid and length.
     """
 
-    def __init__(self, grid: Grid2D, length: float):
+    def __init__(self, grid, length: float):
+        """``grid``: a :class:`~fluidbed.gas.grid.Grid2D` or a :class:`~fluidbed.gas.grid.Grid3D`."""
         if not length > 0.0:
             raise ValueError(f"smoothing length {length!r} m: must be > 0")
         self.shape = grid.shape
         self.length = float(length)
-        nx, nz = grid.nx, grid.nz
-        operator = sp.identity(nx * nz, format="csc")
-        for n, h, axis in ((nx, grid.dx, 0), (nz, grid.dz, 1)):
+        size = int(np.prod(self.shape))
+        operator = sp.identity(size, format="csc")
+        for axis, (n, h) in enumerate(zip(self.shape, grid.spacing)):
             if n < 2:
                 continue
             diag = np.full(n, 2.0)
             diag[[0, -1]] = 1.0  # no flux through the walls
             lap = sp.diags([-np.ones(n - 1), diag, -np.ones(n - 1)], [-1, 0, 1])
-            eye = sp.identity(nx if axis == 1 else nz)
-            term = sp.kron(lap, eye) if axis == 0 else sp.kron(eye, lap)  # C order: index i nz + k
+            before = sp.identity(int(np.prod(self.shape[:axis])))
+            after = sp.identity(int(np.prod(self.shape[axis + 1:])))
+            term = sp.kron(sp.kron(before, lap), after)  # C order: the last axis fastest
             operator = operator + (self.length / h) ** 2 * term
         self._lu = splu(sp.csc_matrix(operator))
 
     def __call__(self, field: np.ndarray) -> np.ndarray:
-        """φ_s of a field of the grid's shape (nx, nz)."""
+        """φ_s of a field of the grid's shape ((nx, nz) or (nx, ny, nz))."""
         field = np.asarray(field, dtype=np.float64)
         _check_shape(field, self.shape, "field")
         return self._lu.solve(field.ravel()).reshape(self.shape)
