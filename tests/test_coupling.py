@@ -10,8 +10,9 @@ from fluidbed.coupling import regrid_gas_state
 from fluidbed.case import case_from_dict
 from fluidbed.correlations import ergun_pressure_gradient, umf_wen_yu
 from fluidbed.gas.drag import terminal_velocity
-from fluidbed.gas.grid import Grid2D, interpolate_on_grid, sum_to_nearest
+from fluidbed.gas.grid import Grid2D, Grid3D, interpolate_on_grid, sum_to_nearest
 from fluidbed.gas.solver import face_void_fraction
+from fluidbed.gas.solver3d import face_void_fraction_3d
 from fluidbed.similarity import scale
 from fluidbed.simulation import Simulation
 
@@ -265,14 +266,32 @@ def test_regrid_keeps_a_uniform_superficial_flow_and_a_linear_pressure():
     assert np.allclose(out["p"], 1000.0 - 3000.0 * zn + 40.0 * xn, rtol=0, atol=1e-9)
 
 
+def test_regrid_in_3d_keeps_a_uniform_superficial_flow_and_a_linear_pressure():
+    """The same on 3-D grids, coarsened along all three axes: eps_f w = U0 kept exactly, u = v = 0, a pressure
+    linear in x, y and z reproduced at the new centres inside the old ones."""
+    rng = np.random.default_rng(8)
+    old, new = Grid3D(8, 6, 32, 0.05, 0.04, 0.2), Grid3D(4, 3, 16, 0.05, 0.04, 0.2)
+    eps_old, eps_new = rng.uniform(0.4, 1.0, old.shape), rng.uniform(0.4, 1.0, new.shape)
+    faces_old, faces_new = face_void_fraction_3d(eps_old), face_void_fraction_3d(eps_new)
+    x, y, z = np.meshgrid(*(old.centres(a) for a in range(3)), indexing="ij")
+    gas = {"u": np.zeros(old.face_shape(0)), "v": np.zeros(old.face_shape(1)), "w": 0.7 / faces_old[2],
+           "p": 1000.0 - 3000.0 * z + 40.0 * x - 25.0 * y, "eps": eps_old}
+    out = regrid_gas_state(gas, old, new, eps_new)
+    assert [out[c].shape for c in "uvw"] == list(new.face_shapes) and out["eps"] is eps_new
+    assert np.all(out["u"] == 0.0) and np.all(out["v"] == 0.0)
+    assert np.allclose(faces_new[2] * out["w"], 0.7, rtol=1e-13)
+    xn, yn, zn = np.meshgrid(*(new.centres(a) for a in range(3)), indexing="ij")
+    assert np.allclose(out["p"], 1000.0 - 3000.0 * zn + 40.0 * xn - 25.0 * yn, rtol=0, atol=1e-9)
+
+
 def test_interpolation_clamps_outside_and_sum_to_nearest_keeps_the_total():
     x, z = np.array([0.0, 1.0]), np.array([0.0, 2.0])
     values = np.array([[0.0, 2.0], [1.0, 3.0]])  # v = x + z
-    got = interpolate_on_grid(values, x, z, np.array([-1.0, 0.5, 2.0]), np.array([1.0, 5.0]))
+    got = interpolate_on_grid(values, (x, z), (np.array([-1.0, 0.5, 2.0]), np.array([1.0, 5.0])))
     assert np.allclose(got, [[1.0, 2.0], [1.5, 2.5], [2.0, 3.0]])
     rng = np.random.default_rng(3)
     pending = rng.normal(size=(9, 32))
     old, new = Grid2D(8, 32, 0.05, 0.2, 0.012), Grid2D(3, 11, 0.05, 0.2, 0.012)
-    moved = sum_to_nearest(pending, old.x_faces, old.z_centres, new.x_faces, new.z_centres, (1, 2), (0, 10))
+    moved = sum_to_nearest(pending, (old.x_faces, old.z_centres), (new.x_faces, new.z_centres), ((1, 2), (0, 10)))
     assert moved.shape == (4, 11) and moved.sum() == pytest.approx(pending.sum(), abs=1e-12)
     assert np.all(moved[0] == 0.0) and np.all(moved[-1] == 0.0)  # only the solved (interior) faces

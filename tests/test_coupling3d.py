@@ -186,6 +186,24 @@ def test_a_3d_run_writes_its_frames_and_resumes_bit_for_bit(tmp_path, packed_bed
         assert np.array_equal(a, b)
 
 
+def test_a_branch_onto_another_3d_grid_keeps_the_momentum_balance(packed_bed):
+    """A state saved inside a gas step, loaded onto a coarser 3-D grid (as fluidbed run --from with gas.nx, gas.ny,
+    gas.nz changed): the step ends on its own grid, the pending momentum moves to the new one, and the drag
+    momentum still balances to round-off as the run goes on."""
+    fine = Simulation(scale(box_case(2.0 * U_MF, coupling_interval=7)), bed=packed_bed)
+    fine.run(0.0233)
+    assert fine.in_gas_step
+    data = box_case(2.0 * U_MF).model_dump()
+    data["gas"].update(nx=3, ny=3, nz=20)
+    coarse = Simulation(scale(case_from_dict(data)), bed=packed_bed)
+    coarse.load_state_dict(fine.state_dict(), regrid=True)
+    assert coarse.grid.shape == (3, 3, 20) and coarse.gas.w.shape == (3, 3, 21)
+    # the pressure field interpolated: the same bed's drop, within the bottom rows' extrapolation
+    assert coarse.pressure_drop() == pytest.approx(fine.pressure_drop(), rel=0.1)
+    coarse.run(0.06)
+    assert _balance_closes(coarse.coupling)
+
+
 def test_case_refuses_the_hele_shaw_stand_in_for_walls_the_3d_gas_resolves():
     data = box_case(0.5).model_dump()
     data["gas"]["wall_friction"] = True

@@ -102,6 +102,9 @@ def test_a_start_a_resume_and_a_branch_record_their_legs(tmp_path):
     assert cost["bed_wall_s"] == legs[0]["bed_wall_s"]
     assert cost["wall_per_simulated_s"] == pytest.approx(cost["wall_s"] / cost["simulated_s"])
 
+    with pytest.raises(CaseError, match=r"gas\.ny = 3 requested, 1 in .*: a branch keeps its source's gas in 2-D "
+                                        r"\(allowed: 1\); start a new run for the other"):
+        branch_run(run.path, small(gas={"ny": 3}), branch.path, t_end=0.04, progress=False, figures=False)
     changed = small(walls={"friction": 0.0})
     branched = branch_run(run.path, changed, branch.path, t_end=0.04, progress=False, figures=False)
     (b,) = branch.legs()

@@ -376,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from", dest="source", metavar="RUN",
                    help="start a new run (-o OUTDIR) from RUN's checkpoint with RUN's case changed by --set "
                         "(a sensitivity run): contact and wall parameters, drag law, gas properties, gas grid "
-                        "(gas.nx, gas.nz: the gas fields are interpolated), time step may change; "
+                        "(gas.nx, gas.nz, and gas.ny of a 3-D gas: the gas fields are interpolated), time step may change; "
                         f"{', '.join(k.rstrip('.') for k in BRANCH_FIXED)} stay RUN's")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures at the end")

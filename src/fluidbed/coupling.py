@@ -34,7 +34,7 @@ from .gas.grid import Grid2D, Grid3D, interpolate_on_grid, sum_to_nearest
 from .gas.mapping import grid_mapping
 from .gas.particle_forces import apply_gas_forces, particle_drag_coefficients
 from .gas.solver import GasSolver, face_void_fraction
-from .gas.solver3d import GasSolver3D
+from .gas.solver3d import GasSolver3D, face_void_fraction_3d
 from .gas.void_fraction import CellSmoother
 
 GAS_CFL = 0.5
@@ -313,7 +313,7 @@ class GasCoupling:
     def load_state_dict(self, state: dict, regrid: bool = False) -> None:
         """Restore a :meth:`state_dict`. ``regrid``: a state of another grid over the same domain is moved
         onto this one (:func:`regrid_gas_state`; the pending drag momentum goes to the nearest solved face,
-        so the momentum balance still closes; 2-D grids only); the particles must be loaded first."""
+        so the momentum balance still closes); the particles must be loaded first."""
         names = self.grid.velocity_names
         if ("correction_v" in state) != (len(names) == 3):
             raise ValueError(f"the state is not of a {'3-D' if len(names) == 3 else '2-D'} gas")
@@ -323,11 +323,8 @@ class GasCoupling:
         self.steps_left = int(state.get("steps_left", 0))
         self._step_grid = None
         if regrid and old_shape != self.grid.shape:
-            if isinstance(self.grid, Grid3D):
-                raise ValueError(f"the state's gas grid is {old_shape}, this run's {self.grid.shape}: a branch onto "
-                                 "another gas grid is of 2-D runs only")
             new = self.grid
-            old = Grid2D(old_shape[0], old_shape[1], new.lx, new.lz, new.depth)
+            old = new.with_shape(old_shape)
             gas = regrid_gas_state(gas, old, new, self.void_fraction())
             if not self.in_gas_step:  # (a step in progress ends on the old grid; its correction moves then)
                 correction = _remap_faces(correction, old, new)
@@ -335,10 +332,11 @@ class GasCoupling:
         if self.in_gas_step:
             self.booked = tuple(np.array(state[f"booked_{c}"]) for c in names)
             if self.booked[-1].shape != self.grid.face_shapes[-1]:  # begun on the grid of the branch's source
-                nx, nz1 = self.booked[-1].shape
+                *rest, nz1 = self.booked[-1].shape
+                shape = (*rest, nz1 - 1)
                 if not regrid:
-                    raise ValueError(f"the state's gas step in progress is of a {nx} x {nz1 - 1} grid")
-                self._step_grid = Grid2D(nx, nz1 - 1, self.grid.lx, self.grid.lz, self.grid.depth)
+                    raise ValueError(f"the state's gas step in progress is of a {' x '.join(map(str, shape))} grid")
+                self._step_grid = self.grid.with_shape(shape)
             for k in self._IN_STEP:
                 self.particles.set(getattr(self, k), state[k])
         self.exchanged_particles = np.array(state["exchanged_particles"])
@@ -364,27 +362,36 @@ def _solved_faces(grid: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
     return tuple(masks)
 
 
-def _remap_faces(on_faces: tuple[np.ndarray, np.ndarray], old: Grid2D, new: Grid2D) -> tuple[np.ndarray, np.ndarray]:
-    """Momentum per face [N s] of grid ``old`` summed onto the nearest solved face of grid ``new`` (totals kept)."""
-    on_u, on_w = on_faces
-    return (sum_to_nearest(on_u, old.x_faces, old.z_centres, new.x_faces, new.z_centres, (1, new.nx - 1),
-                           (0, new.nz - 1)),
-            sum_to_nearest(on_w, old.x_centres, old.z_faces, new.x_centres, new.z_faces, (0, new.nx - 1),
-                           (1, new.nz)))
+def _face_points(grid: Grid2D | Grid3D, component: int) -> tuple[np.ndarray, ...]:
+    """The coordinates of the faces of velocity component ``component`` (its index among the grid's axes) along
+    each of the grid's axes [m]: the faces along its own axis, the cell centres along the others."""
+    return tuple(grid.faces(b) if b == component else grid.centres(b) for b in range(len(grid.shape)))
 
 
-def regrid_gas_state(gas: dict, old: Grid2D, new: Grid2D, eps: np.ndarray) -> dict:
-    """The gas state {u, w, p, eps} of grid ``old`` moved onto grid ``new`` (same domain), where the void
+def _remap_faces(on_faces, old: Grid2D | Grid3D, new: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
+    """Momentum per face [N s] of grid ``old`` summed onto the nearest solved face of grid ``new`` (totals kept):
+    along a component's own axis its interior faces (above the distributor, the outlet's included, for the
+    vertical one), along the others every face."""
+    out = []
+    last = len(new.shape) - 1
+    for c, values in enumerate(on_faces):
+        keep = [((1, n) if c == last else (1, n - 1)) if b == c else (0, n - 1) for b, n in enumerate(new.shape)]
+        out.append(sum_to_nearest(values, _face_points(old, c), _face_points(new, c), keep))
+    return tuple(out)
+
+
+def regrid_gas_state(gas: dict, old: Grid2D | Grid3D, new: Grid2D | Grid3D, eps: np.ndarray) -> dict:
+    """The gas state {u, (v,) w, p, eps} of grid ``old`` moved onto grid ``new`` (same domain), where the void
     fraction is ``eps`` (from the particles, on ``new``).
 
-    The superficial velocities eps_f u, eps_f w (continuous across void-fraction jumps) and the pressure
-    are interpolated bilinearly (:func:`fluidbed.gas.grid.interpolate_on_grid`); u and w are the
-    superficial velocities over the new face void fractions. The next gas step's projection makes the
-    field divergence-consistent on the new grid.
+    The superficial velocities eps_f u (continuous across void-fraction jumps) and the pressure are
+    interpolated multilinearly (:func:`fluidbed.gas.grid.interpolate_on_grid`); the velocities are the
+    superficial ones over the new face void fractions. The next gas step's projection makes the field
+    divergence-consistent on the new grid. (A 3-D gas's pressure solver starts afresh on the new grid.)
     """
-    eps_u_old, eps_w_old = face_void_fraction(np.asarray(gas["eps"]))
-    eps_u, eps_w = face_void_fraction(eps)
-    u = interpolate_on_grid(eps_u_old * gas["u"], old.x_faces, old.z_centres, new.x_faces, new.z_centres) / eps_u
-    w = interpolate_on_grid(eps_w_old * gas["w"], old.x_centres, old.z_faces, new.x_centres, new.z_faces) / eps_w
-    p = interpolate_on_grid(np.asarray(gas["p"]), old.x_centres, old.z_centres, new.x_centres, new.z_centres)
-    return {"u": u, "w": w, "p": p, "eps": eps}
+    faces = face_void_fraction_3d if isinstance(new, Grid3D) else face_void_fraction
+    old_faces, new_faces = faces(np.asarray(gas["eps"])), faces(eps)
+    out = {name: interpolate_on_grid(f_old * gas[name], _face_points(old, c), _face_points(new, c)) / f_new
+           for c, (name, f_old, f_new) in enumerate(zip(new.velocity_names, old_faces, new_faces))}
+    cells = [tuple(g.centres(b) for b in range(len(g.shape))) for g in (old, new)]
+    return {**out, "p": interpolate_on_grid(np.asarray(gas["p"]), *cells), "eps": eps}

@@ -214,6 +214,11 @@ def branch_run(source: Path, case: Case, outdir: Path, t_end: float | None = Non
         keys = "; ".join(f"{k} = {old!r} in {source.path}, {new!r} requested" for k, new, old in fixed)
         raise CaseError(f"a branch keeps the particles, the domain and the similarity settings of its source ({keys}); "
                         f"start a new run for these")
+    for key, new, old in changes:
+        if key == "gas.ny" and (new > 1) != (old > 1):
+            raise CaseError(f"gas.ny = {new!r} requested, {old!r} in {source.path}: a branch keeps its source's gas "
+                            f"{'3-D' if old > 1 else 'in 2-D'} (allowed: {'any ny > 1' if old > 1 else '1'}); start "
+                            f"a new run for the other")
     case = _with_t_end(case, t_end)
     scaled = preflight(case)
     state = read_checkpoint(checkpoint)

@@ -72,6 +72,18 @@ class Grid2D:
         """Cell sizes along the grid's axes, (dx, dz) [m]."""
         return (self.dx, self.dz)
 
+    def centres(self, axis: int) -> np.ndarray:
+        """Cell-centre coordinates along the grid's axis ``axis`` (0: x, 1: z) [m]."""
+        return self.x_centres if axis == 0 else self.z_centres
+
+    def faces(self, axis: int) -> np.ndarray:
+        """Face coordinates along the grid's axis ``axis`` (0: x, 1: z) [m]."""
+        return self.x_faces if axis == 0 else self.z_faces
+
+    def with_shape(self, shape: tuple[int, int]) -> "Grid2D":
+        """The grid of ``shape`` (nx, nz) cells over the same slab."""
+        return Grid2D(shape[0], shape[1], self.lx, self.lz, self.depth)
+
     @property
     def cell_volume(self) -> float:
         """Cell volume dx dz depth [m^3]."""
@@ -157,30 +169,37 @@ class Grid3D:
         n, h = self.shape[axis], self.spacing[axis]
         return np.arange(n + 1) * h
 
+    def with_shape(self, shape: tuple[int, int, int]) -> "Grid3D":
+        """The grid of ``shape`` (nx, ny, nz) cells over the same box."""
+        return Grid3D(shape[0], shape[1], shape[2], self.lx, self.ly, self.lz)
 
-def interpolate_on_grid(values: np.ndarray, x: np.ndarray, z: np.ndarray, new_x: np.ndarray,
-                        new_z: np.ndarray) -> np.ndarray:
-    """Bilinear interpolation of ``values`` (len(x), len(z)) at the points (new_x x new_z).
 
-    Linear along z, then along x (the tensor product is the bilinear interpolant). Points outside
-    the old points' range take the value at the nearest edge (no extrapolation); linear fields are
-    reproduced exactly inside it.
+def interpolate_on_grid(values: np.ndarray, points, new_points) -> np.ndarray:
+    """Multilinear interpolation of ``values`` (len(points[0]), len(points[1]), ...) at the grid of points
+    ``new_points`` (one 1-D array per axis, as ``points``).
+
+    Linear along the last axis, then along each axis before it (the tensor product is the multilinear
+    interpolant). Points outside the old points' range take the value at the nearest edge (no
+    extrapolation); linear fields are reproduced exactly inside it.
     """
-    along_z = np.array([np.interp(new_z, z, row) for row in values])
-    return np.array([np.interp(new_x, x, column) for column in along_z.T]).T
+    out = np.asarray(values, dtype=np.float64)
+    for axis in reversed(range(out.ndim)):
+        old, new = points[axis], new_points[axis]
+        out = np.apply_along_axis(lambda line: np.interp(new, old, line), axis, out)
+    return out
 
 
-def sum_to_nearest(values: np.ndarray, x: np.ndarray, z: np.ndarray, new_x: np.ndarray, new_z: np.ndarray,
-                   keep_x: tuple[int, int], keep_z: tuple[int, int]) -> np.ndarray:
-    """Each value at (x[i], z[k]) added to the nearest of the points (new_x x new_z), restricted to the
-    index ranges ``keep_x`` and ``keep_z`` (inclusive): a remap that keeps the total sum exactly."""
-    def nearest(old, new, keep):
+def sum_to_nearest(values: np.ndarray, points, new_points, keep) -> np.ndarray:
+    """Each value at the grid of ``points`` (one 1-D array per axis) added to the nearest of the grid of
+    ``new_points``, restricted to the index ranges ``keep`` (one (first, last) per axis, inclusive): a remap
+    that keeps the total sum exactly."""
+    def nearest(old, new, kept):
         j = np.searchsorted(new, old)
         j = np.clip(j, 1, new.size - 1)
         j -= (old - new[j - 1]) < (new[j] - old)
-        return np.clip(j, keep[0], keep[1])
+        return np.clip(j, kept[0], kept[1])
 
-    i, k = np.meshgrid(nearest(x, new_x, keep_x), nearest(z, new_z, keep_z), indexing="ij")
-    out = np.zeros((new_x.size, new_z.size))
-    np.add.at(out, (i, k), values)
+    index = np.meshgrid(*(nearest(o, n, k) for o, n, k in zip(points, new_points, keep)), indexing="ij")
+    out = np.zeros(tuple(n.size for n in new_points))
+    np.add.at(out, tuple(index), values)
     return out

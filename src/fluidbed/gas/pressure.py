@@ -174,7 +174,11 @@ class AMGPressureSolver:
                 **{f"setup_{name}": k.copy() for name, k in zip(("k_x", "k_y", "k_z", "bottom"), setup)}}
 
     def load_state_dict(self, state: dict, spacing) -> None:
-        """Restore a :meth:`state_dict` of a grid of cell sizes ``spacing`` [m], rebuilding its hierarchy."""
+        """Restore a :meth:`state_dict` of a grid of cell sizes ``spacing`` [m], rebuilding its hierarchy; an
+        empty state (a gas moved onto another grid) starts afresh."""
+        if not state:
+            self._preconditioner = self._setup = self._last = None
+            return
         last = np.array(state["last"], dtype=np.float64)
         self._last = last.reshape(-1, last.shape[-1]) if last.size else None
         setup = [np.array(state[f"setup_{name}"], dtype=np.float64) for name in ("k_x", "k_y", "k_z")]
