@@ -167,6 +167,9 @@ def analyse(run_dir: Path, t_start: float) -> dict:
                       "frequency_per_area": float(crossings.size / (duration * area)) if duration > 0 else None,
                       "frequency_per_area_se": float(np.sqrt(crossings.size) / (duration * area)) if duration > 0 else None,
                       "diameter": _mean_se(crossings["diameter"])[:2], "rise_velocity": _mean_se(crossings["u_b"])[:2],
+                      # the bubbles' volume through the plane per second and m², over the excess gas U0 - U_mf
+                      "bubble_flow_fraction": (float(np.sum(np.pi / 6.0 * crossings["diameter"] ** 3)
+                                                     / (duration * area * (u0 - u_mf))) if duration > 0 else None),
                       "darton": float(bubble_diameter_darton(u0, u_mf, HEIGHT))},
         "pressure_drop": float(signals.mean_pressure_drop - head), "distributor_load": signals.mean_distributor_load,
         "weight": weight,
@@ -279,6 +282,8 @@ def readme(r: dict) -> str:
         f"{_pm((c['frequency_per_area'], c['frequency_per_area_se']), '.3g')} | — |",
         f"| D_b at z = {c['height']:g} m [m] | {_pm(c['diameter'], '.3f')} | {c['darton']:.3f} (Darton) |",
         f"| u_b at z = {c['height']:g} m [m/s] | {_pm(c['rise_velocity'], '.3f')} | — |",
+        f"| the bubbles' volume through z = {c['height']:g} m per s and m², over U0 − U_mf | "
+        f"{_num(c['bubble_flow_fraction'], '.3f')} | ≤ 1 (two-phase theory) |",
         f"| (ΔP − gas head + distributor load) / buoyant weight per area ({a['weight']:.4g} Pa) | "
         f"{a['pressure_drop_ratio']:.3f} | 1 |",
         "",
