@@ -297,7 +297,7 @@ def readme(r: dict) -> str:
         f"{c['particles']:,} spheres, d = {1e3 * c['diameter']:.4g} mm, ρp = {c['particle_density']:g} kg/m³, in a "
         f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; linear spring k = {c['stiffness']:g} N/m, e = "
         f"{c['restitution']:g}, μ = {c['friction']:g} (walls the same); gas ρf = {c['gas_density']:g} kg/m³, "
-        f"μ = {c['gas_viscosity']:.3g} Pa s, U0 = {c['u0']:g} m/s uniform, {c['drag']} drag, grid {c['nx']} × {c['nz']} "
+        f"μ = {c['gas_viscosity']:.3g} Pa s, U0 = {c['u0']:g} m/s {_inflow(c)}, {c['drag']} drag, grid {c['nx']} × {c['nz']} "
         f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, front/back walls without friction; "
         f"DEM dt = {c['dt']:.4g} s.",
         "",
@@ -329,12 +329,19 @@ def readme(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _inflow(c: dict) -> str:
+    """How the gas enters: fixed on every cell, or through a plate from a plenum."""
+    drop = c.get("distributor_pressure_drop")
+    return "uniform" if drop is None else f"through a {drop:g} Pa plate from a plenum"
+
+
 def _case_info(case) -> dict:
     p, g = case.particles, case.gas
     return {"particles": p.count, "diameter": p.diameter, "particle_density": p.density,
             "domain": [case.domain.lx, case.domain.ly, case.domain.lz], "stiffness": case.contact.stiffness,
             "restitution": case.contact.restitution, "friction": case.contact.friction, "gas_density": g.density,
-            "gas_viscosity": g.viscosity, "u0": g.u0, "drag": g.drag, "nx": g.nx, "nz": g.nz,
+            "gas_viscosity": g.viscosity, "u0": g.u0, "distributor_pressure_drop": g.distributor_pressure_drop,
+            "drag": g.drag, "nx": g.nx, "nz": g.nz,
             "cell_over_d": case.domain.lx / g.nx / p.diameter, "side_walls": g.side_walls, "dt": scale(case).dt,
             "frame_interval": case.time.frame_interval,
             "changed": [[key, value] for key, value, _ in case_differences(case, load_case(CASE_FILE))]}
