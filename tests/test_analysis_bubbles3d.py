@@ -31,13 +31,14 @@ def sphere_field(spheres, eps_bed=0.45, bed_height=None):
 @settings(max_examples=25, deadline=None)
 @given(d=st.floats(0.05, 0.08), x0=st.floats(0.06, 0.14), y0=st.floats(0.06, 0.14), z0=st.floats(0.06, 0.2))
 def test_sphere_volume_diameter_and_centroid(d, x0, y0, z0):
-    """A sphere 10 to 16 cells across: its equivalent-volume diameter within 3 %, its centroid within a
-    tenth of a cell (the cells whose centres lie inside it: a voxel sphere)."""
+    """A sphere 10 to 16 cells across: its equivalent-volume diameter within 3 %, its centroid within a fifth
+    of a cell (the cells whose centres lie inside it: a voxel sphere, whose centroid moves by up to 0.15 of a
+    cell where its centre sits on a cell face; an offset of the cell centres by half a cell would fail)."""
     fr = detect_bubbles_3d(sphere_field([(x0, y0, z0, d)], bed_height=0.3), CENTRES)
     assert len(fr) == 1
     assert fr.diameter[0] == pytest.approx(d, rel=0.03)
     assert fr.volume[0] == pytest.approx(fr.n_cells[0] * H**3)
-    assert fr.centres()[0] == pytest.approx([x0, y0, z0], abs=0.1 * H)
+    assert fr.centres()[0] == pytest.approx([x0, y0, z0], abs=0.2 * H)
 
 
 def test_freeboard_erupting_and_wall_bubbles():
