@@ -1,5 +1,6 @@
-"""The suite runs in two pytest-xdist workers, one file each at a time (``-n 2 --dist loadfile`` in
-pyproject.toml: a file's module fixtures, such as a settled bed, are built once). Two workers share the
+"""The suite runs in two pytest-xdist workers that share the tests and take over each other's when one runs
+out (``-n 2 --dist worksteal`` in pyproject.toml: a module fixture, such as a settled bed, is built once in
+each worker that runs a test of its file; measured in BENCHMARKS.md). Two workers share the
 machine's cores, so each runs numba's parallel loops on one thread; a test that wants more threads sets
 them itself and gets the worker's one thread back after it. The commands that tests start as
 subprocesses keep numba's default threads (NUMBA_NUM_THREADS may not change in a process whose threads
