@@ -349,15 +349,22 @@ def _zero_faces(grid: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
     return tuple(np.zeros(shape) for shape in grid.face_shapes)
 
 
+def _solved_ranges(grid: Grid2D | Grid3D, component: int) -> list[tuple[int, int]]:
+    """The faces of velocity component ``component`` (its index among the grid's axes) that the gas solver
+    integrates, as an inclusive index range along each axis: along its own axis the interior faces of a
+    horizontal component, every face above the distributor (the outlet's included) of the vertical one;
+    every face along the other axes."""
+    last = len(grid.shape) - 1
+    return [((1, n) if component == last else (1, n - 1)) if b == component else (0, n - 1)
+            for b, n in enumerate(grid.shape)]
+
+
 def _solved_faces(grid: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
-    """Masks of the faces the gas solver integrates: the interior faces of each horizontal axis, the z-faces
-    above the distributor (the outlet's included)."""
+    """Masks of the faces the gas solver integrates (:func:`_solved_ranges`), one per velocity component."""
     masks = []
-    for c, shape in zip(grid.axes, grid.face_shapes):
+    for c, shape in enumerate(grid.face_shapes):
         mask = np.zeros(shape, dtype=bool)
-        index = [slice(None)] * len(shape)
-        index[-1 if c == 2 else c] = slice(1, None) if c == 2 else slice(1, -1)
-        mask[tuple(index)] = True
+        mask[tuple(slice(first, last + 1) for first, last in _solved_ranges(grid, c))] = True
         masks.append(mask)
     return tuple(masks)
 
@@ -369,15 +376,10 @@ def _face_points(grid: Grid2D | Grid3D, component: int) -> tuple[np.ndarray, ...
 
 
 def _remap_faces(on_faces, old: Grid2D | Grid3D, new: Grid2D | Grid3D) -> tuple[np.ndarray, ...]:
-    """Momentum per face [N s] of grid ``old`` summed onto the nearest solved face of grid ``new`` (totals kept):
-    along a component's own axis its interior faces (above the distributor, the outlet's included, for the
-    vertical one), along the others every face."""
-    out = []
-    last = len(new.shape) - 1
-    for c, values in enumerate(on_faces):
-        keep = [((1, n) if c == last else (1, n - 1)) if b == c else (0, n - 1) for b, n in enumerate(new.shape)]
-        out.append(sum_to_nearest(values, _face_points(old, c), _face_points(new, c), keep))
-    return tuple(out)
+    """Momentum per face [N s] of grid ``old`` summed onto the nearest solved face (:func:`_solved_ranges`) of grid
+    ``new`` (totals kept)."""
+    return tuple(sum_to_nearest(values, _face_points(old, c), _face_points(new, c), _solved_ranges(new, c))
+                 for c, values in enumerate(on_faces))
 
 
 def regrid_gas_state(gas: dict, old: Grid2D | Grid3D, new: Grid2D | Grid3D, eps: np.ndarray) -> dict:

@@ -40,7 +40,7 @@ from .flow import (
     TracerResult,
 )
 from .options import OPTION_FLAGS, check_options, default_height, default_min_diameter, resolve_u_mf
-from .statistics import CROSSING_COLUMNS, bubble_crossings, bubble_statistics
+from .statistics import CROSSING_COLUMNS, bubble_crossings, bubble_statistics, mean_and_se
 from .tracking import TRACK_COLUMNS, BubbleTracker
 
 __all__ = ["analyze_run"]
@@ -95,12 +95,8 @@ def _bubbles_3d(run, threshold, t_start, height, min_diameter, velocity_window, 
     kept = cross[cross["diameter"] >= min_diameter]
     duration, area = tracks.duration, run.lx * run.depth
     n = int(kept.size)
-
-    def mean_se(v):
-        return (float(v.mean()) if v.size else None, float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else None)
-
-    d, d_se = mean_se(kept["diameter"])
-    u, u_se = mean_se(kept["u_b"])
+    d, d_se = mean_and_se(kept["diameter"])
+    u, u_se = mean_and_se(kept["u_b"])
     per_area = duration * area if duration > 0 else None
     return {"threshold": threshold, "height": height, "min_diameter": min_diameter, "min_cells": MIN_CELLS,
             "duration": duration, "bed_area": area, "n_tracks": tracks.n_tracks, "n_frames": tracks.n_frames,

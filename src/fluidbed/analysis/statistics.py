@@ -40,6 +40,7 @@ __all__ = [
     "bubble_crossings",
     "bubble_statistics",
     "consistency_ratio",
+    "mean_and_se",
 ]
 
 CROSSING_COLUMNS = ("track_id", "time", "x", "diameter", "u_b", "frame")
@@ -121,7 +122,8 @@ class BubbleStatistics:
         return asdict(self)
 
 
-def _mean_se(v: np.ndarray):
+def mean_and_se(v: np.ndarray):
+    """(mean, standard error of the mean) of ``v``; None for what is undefined (no values, or one for the SE)."""
     if v.size == 0:
         return None, None
     m = float(np.mean(v))
@@ -155,8 +157,8 @@ def bubble_statistics(
         raise ValueError("duration must be positive")
     sel = crossings[crossings["diameter"] >= min_diameter]
     n = int(sel.size)
-    d_m, d_se = _mean_se(sel["diameter"])
-    u_m, u_se = _mean_se(sel["u_b"])
+    d_m, d_se = mean_and_se(sel["diameter"])
+    u_m, u_se = mean_and_se(sel["u_b"])
     f = n / (T * bed_width)
     f_se = np.sqrt(n) / (T * bed_width)
     cr = cr_se = None

@@ -62,11 +62,12 @@ class _Track:
     diameter: list = field(default_factory=list)
     end_event: str = ""
 
-    def add(self, fr, j: int) -> None:
+    def add(self, fr, j: int, centre: np.ndarray) -> None:
+        """Bubble j of frame ``fr``, whose centroid is ``centre`` (row j of ``fr.centres()``)."""
         self.frames.append(fr.frame)
         self.times.append(fr.time)
         self.bubbles.append(j)
-        self.centres.append(fr.centres()[j])
+        self.centres.append(centre)
         self.size.append(float(fr.size[j]))
         self.diameter.append(float(fr.diameter[j]))
 
@@ -182,10 +183,10 @@ class BubbleTracker:
         self._n_frames = 0
 
     # ------------------------------------------------------------------ helpers
-    def _new_track(self, fr: BubbleFrame, j: int, event: str) -> int:
+    def _new_track(self, fr: BubbleFrame, j: int, event: str, centres: np.ndarray) -> int:
         tid = len(self._tracks)
         t = _Track(track_id=tid, start_event=event)
-        t.add(fr, j)
+        t.add(fr, j, centres[j])
         self._tracks.append(t)
         return tid
 
@@ -216,8 +217,10 @@ class BubbleTracker:
         if self._t_first is None:
             self._t_first = fr.time
         prev = self._prev
+        centres = fr.centres()  # (m, dim), once per frame
         if prev is None:
-            self._prev_track = np.array([self._new_track(fr, j, "first_frame") for j in range(len(fr))], dtype=int)
+            self._prev_track = np.array([self._new_track(fr, j, "first_frame", centres) for j in range(len(fr))],
+                                        dtype=int)
             self._prev, self._t_last = fr, fr.time
             return
         dt = fr.time - prev.time
@@ -249,7 +252,7 @@ class BubbleTracker:
             radius = self.search_radius
             if radius is None:
                 radius = self.max_speed * dt + 2.0 * max(prev.spacing)
-            d = np.linalg.norm(pred[free_a][:, None, :] - fr.centres()[free_b][None, :, :], axis=2)
+            d = np.linalg.norm(pred[free_a][:, None, :] - centres[free_b][None, :, :], axis=2)
             ratio = fr.size[None, free_b] / prev.size[free_a, None]
             ratio = np.maximum(ratio, 1.0 / ratio)
             ok = (d <= radius) & (ratio <= self.area_ratio_max)
@@ -264,13 +267,13 @@ class BubbleTracker:
         for j in range(na):
             t = self._tracks[self._prev_track[j]]
             if match_b[j] >= 0:
-                t.add(fr, match_b[j])
+                t.add(fr, match_b[j], centres[match_b[j]])
                 new_track[match_b[j]] = t.track_id
             else:
                 t.end_event = end_as[j] or "lost"
         for k in range(nb):
             if new_track[k] < 0:
-                new_track[k] = self._new_track(fr, k, start_as[k] or "appear")
+                new_track[k] = self._new_track(fr, k, start_as[k] or "appear", centres)
         self._prev, self._prev_track, self._t_last = fr, new_track, fr.time
 
     def finish(self) -> TrackSet:
