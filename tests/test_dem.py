@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from fluidbed.dem.contact import contact_duration
+from fluidbed.dem import system
 from fluidbed.dem.fill import lattice_fill, settle
 from fluidbed.dem.system import ContactParameters, DEMSystem, TimeStepError
 
@@ -168,19 +169,24 @@ def test_monodisperse_bed_packs_randomly(settled_bed):
     assert s.kinetic_energy() < 1e-3 * s.n * MASS * 9.81 * D  # at rest
 
 
-def test_one_and_two_threads_agree(settled_bed):
+def test_one_and_two_threads_agree(settled_bed, monkeypatch):
+    """One thread (the serial steps), and two threads with the parallel steps (``SERIAL_BELOW`` 0: the 1 500
+    spheres would otherwise run serial on two threads too) give the same bits: the stripe order is fixed."""
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs two threads")
     start = settled_bed.state_dict()
     results = []
-    for threads in (1, 2):
+    for threads, serial_below in ((1, system.SERIAL_BELOW), (2, 0)):
         numba.set_num_threads(threads)
+        monkeypatch.setattr(system, "SERIAL_BELOW", serial_below)
         s = DEMSystem(settled_bed.box, settled_bed.pos, settled_bed.radius, settled_bed.density)
         s.load_state_dict(start)
         s.vel += 0.05  # stir it so that contacts change and lists are rebuilt
         s.step(400)
-        results.append(s.by_id(s.pos))
-    np.testing.assert_array_equal(results[0], results[1])  # bit-for-bit: the stripe order is fixed
+        assert s.n_rebuilds > start["n_rebuilds"]
+        results.append([s.by_id(getattr(s, k)) for k in ("pos", "vel", "omega", "force", "torque")])
+    for a, b in zip(*results):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_time_step_above_limit_is_refused():

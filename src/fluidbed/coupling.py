@@ -192,10 +192,10 @@ class GasCoupling:
             clock = self._begin_gas_step(clock)
         n = self.steps_left if max_steps is None else max(1, min(self.steps_left, int(max_steps)))
         if move_particles:
-            dem.step(n, external=self._external)
+            dem.step(n, external=(self.coef, self.u_p, self.pressure_force, self.impulse))
         else:
             for _ in range(n):
-                self._external(dem)
+                self.particles.gas_forces(self.coef, self.u_p, self.pressure_force, self.impulse)
             dem.time += n * dem.dt
         self.steps_left -= n
         clock = self._tick("dem", clock)
@@ -273,9 +273,6 @@ class GasCoupling:
         solver = self.solver
         superficial = tuple(e * q for e, q in zip(solver.face_void_fractions(), solver.velocities))
         self.particles.faces_to_particles(superficial, out, divide_by=self.eps_p)
-
-    def _external(self, dem: DEMSystem) -> None:
-        self.particles.gas_forces(self.coef, self.u_p, self.pressure_force, self.impulse)
 
     def momentum_balance(self) -> dict[str, np.ndarray]:
         """Cumulative drag momentum of each solved component ((x, z) in 2-D, (x, y, z) in 3-D) [N s]: on

@@ -18,15 +18,14 @@ import numpy as np
 from numba import cuda
 
 from ..gas.grid import Grid2D, Grid3D
-from ..gas.particle_forces import gas_force, particle_drag_coefficient
+from ..gas.particle_forces import particle_drag_coefficient
 from ..gas.void_fraction import _linear_weights
-from .dem import CudaDEMSystem, device_function, launch
+from .dem import CudaDEMSystem, _k_gas_forces, device_function, launch
 
 __all__ = ["CudaParticles"]
 
 _weights = device_function(_linear_weights)
 _drag_coefficient = device_function(particle_drag_coefficient)
-_gas_force = device_function(gas_force)
 
 
 @cuda.jit(cache=True)
@@ -93,13 +92,6 @@ def _k_drag_coefficients(law_code, eps_p, u_p, vel, radius, factor, rho_f, mu, o
     i = cuda.grid(1)
     if i < out.shape[0]:
         out[i] = _drag_coefficient(i, law_code, eps_p, u_p, vel, radius, factor, rho_f, mu)
-
-
-@cuda.jit(cache=True)
-def _k_gas_forces(coef, u_p, pressure_force, vel, dt, external_force, impulse):
-    i = cuda.grid(1)
-    if i < coef.shape[0]:
-        _gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse)
 
 
 def _node_sets(grid: Grid2D | Grid3D):

@@ -39,6 +39,7 @@ from ..dem.forces import body_force, pair_contact, sphere_state, wall_contacts
 from ..dem.integrate import kick_drift_one, kick_one
 from ..dem.neighbors import _cell_index
 from ..dem.system import DEMSystem
+from ..gas.particle_forces import gas_force
 
 __all__ = ["CudaDEMSystem", "device_function", "launch", "THREADS_PER_BLOCK"]
 
@@ -68,6 +69,7 @@ _sphere_state = device_function(sphere_state)
 _wall_contacts = device_function(wall_contacts)
 _kick_one = device_function(kick_one)
 _kick_drift_one = device_function(kick_drift_one)
+_gas_force = device_function(gas_force)
 _cell_index_gpu = cuda.jit(device=True)(_cell_index.py_func)
 
 
@@ -87,6 +89,13 @@ def _k_kick(vel, omega, force, torque, inv_mass, inv_inertia, half_dt):
     i = cuda.grid(1)
     if i < vel.shape[0]:
         _kick_one(i, vel, omega, force, torque, inv_mass, inv_inertia, half_dt)
+
+
+@cuda.jit(cache=True)
+def _k_gas_forces(coef, u_p, pressure_force, vel, dt, external_force, impulse):
+    i = cuda.grid(1)
+    if i < coef.shape[0]:
+        _gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse)
 
 
 @cuda.jit(cache=True)
@@ -474,7 +483,8 @@ class CudaDEMSystem(DEMSystem):
                c.rolling_friction, self.dt, d["wall_history"], d["force"], d["torque"])
 
     def step(self, n_steps: int = 1, external=None) -> None:
-        """Advance ``n_steps`` steps on the GPU; ``external(self)`` may refill the device external_force."""
+        """Advance ``n_steps`` steps on the GPU; ``external`` = (c, u, F, impulse), device arrays, as in
+        :meth:`fluidbed.dem.system.DEMSystem.step`: the forcing of every step."""
         d, n = self._device, self.n
         half = 0.5 * self.dt
         limit_sq = (0.5 * self._list_skin) ** 2
@@ -490,7 +500,7 @@ class CudaDEMSystem(DEMSystem):
             if moved_sq > limit_sq:
                 self.rebuild()
             if external is not None:
-                external(self)
+                launch(_k_gas_forces, n, *external[:3], d["vel"], self.dt, d["external_force"], external[3])
             self._compute_forces()
             launch(_k_kick, n, d["vel"], d["omega"], d["force"], d["torque"], d["inv_mass"], d["inv_inertia"], half)
             self.n_steps += 1

@@ -25,7 +25,7 @@ def body_force(i, mass, gravity, external_force, external_torque, force, torque)
         torque[i, a] = external_torque[i, a]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, inline="always")
 def body_forces(mass, gravity, external_force, external_torque, force, torque):
     """:func:`body_force` for every particle."""
     for i in prange(mass.shape[0]):
@@ -169,7 +169,7 @@ def _stripe_forces(first, last, pos, vel, omega, radius, inv_mass, row_start, ne
         torque[i, 2] += tzi
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, inline="always")
 def pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history, stripes,
                 law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Add the contact forces and torques of all pairs in the half list to ``force`` and ``torque``.

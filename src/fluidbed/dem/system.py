@@ -2,20 +2,21 @@
 
 from __future__ import annotations
 
-import math
 import time as wallclock
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy.optimize import brentq
 
 from .contact import (CONTACT_LAWS, ContactLaw, contact_duration, contact_law, hertz_contact_duration,
                       steps_per_contact)
 from .forces import body_forces, elastic_load, pair_forces, wall_forces
-from .integrate import first_invalid, kick_drift, walls_kick_drift
+from .integrate import first_invalid, kick_drift
 from .neighbors import (CellGrid, build_pair_list, carry_history, max_pair_overlap, permute_rows, sort_by_cell,
                         stripe_bounds, worst_pair_overlap)
+from .steps import PARTS as STEP_PARTS
+from .steps import dem_steps, dem_steps_serial
 
 __all__ = ["ContactParameters", "DEMSystem", "TimeStepError"]
 
@@ -23,10 +24,11 @@ __all__ = ["ContactParameters", "DEMSystem", "TimeStepError"]
 WALL_NAMES = ("left", "right", "front", "back", "bottom", "top")
 
 #: the parts of a DEM step whose wall-clock time :attr:`DEMSystem.timing` sums [s]: the first half kick and
-#: drift of a call of :meth:`DEMSystem.step` ("integrate"), list rebuilds, the caller's external forces (the
-#: gas coupling), the body forces with the pair contacts ("pairs") and the pass of the wall contacts, which
+#: drift of a call of :meth:`DEMSystem.step` ("integrate"), list rebuilds, the external forcing (the gas
+#: coupling's), the body forces with the pair contacts ("pairs") and the pass of the wall contacts, which
 #: also makes the step's last half kick and the next step's half kick and drift ("walls",
-#: :func:`fluidbed.dem.integrate.walls_kick_drift`)
+#: :func:`fluidbed.dem.integrate.walls_kick_drift`). The last three run in one compiled call
+#: (:func:`fluidbed.dem.steps.dem_steps`), whose wall time is shared among them by its counter ticks.
 TIMED_PARTS = ("integrate", "rebuild", "external", "pairs", "walls")
 
 
@@ -37,6 +39,11 @@ so a wider skin than the usual 0.1-0.2 d pays: measured in the developed paper b
 simulated second at skin 0.2 / 0.3 / 0.4 / 0.6 d: 80 / 81 / 63 / 62 s at K = 32 and
 316 / 268 / 259 / 248 s at K = 16 (a 0.2 m slice), BENCHMARKS.md."""
 
+SERIAL_BELOW = 1000
+"""Beds of fewer than this many particles per numba thread, and every bed on one thread, run their steps
+without parallel regions (:func:`fluidbed.dem.steps.dem_steps_serial`): a region's start costs a few µs, and
+a step starts five."""
+
 MAX_CELLS_PER_PARTICLE = 64
 MIN_CELL_BOUND = 65536
 """The list build's cell grid has at most max(MAX_CELLS_PER_PARTICLE N, MIN_CELL_BOUND) cells
@@ -44,6 +51,10 @@ MIN_CELL_BOUND = 65536
 0.48 at K = 16), so only sparse boxes see the bound: the sort of a lone 0.8 mm sphere in a
 0.05 x 0.012 x 0.6 m column took 2.7 ms over its 235 000 cells of the contact distance, 0.05 ms over
 the 57 000 of the bound (a test's falling sphere rebuilds its list every 30 steps or so)."""
+
+
+_NO_FORCING = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+"""The arrays :func:`fluidbed.dem.steps.dem_steps` is passed for its forcing when a step has none."""
 
 
 class TimeStepError(ValueError):
@@ -349,35 +360,55 @@ class DEMSystem:
         self.timing[part] += now - since
         return now
 
-    def step(self, n_steps: int = 1, external: Callable[["DEMSystem"], None] | None = None) -> None:
-        """Advance ``n_steps`` steps of ``dt``; ``external(self)`` may refill external_force before each force pass."""
+    def step(self, n_steps: int = 1, external: tuple[np.ndarray, ...] | None = None) -> None:
+        """Advance ``n_steps`` steps of ``dt``; ``external`` = (c, u, F, impulse), when given, is the forcing of
+        every step: external_force = c (u - v) + F on each particle, and its drag part times dt added to impulse
+        (:func:`fluidbed.gas.particle_forces.gas_force`: c (N,) [kg/s], u and F (N, 3), or (N, 2) of (x, z))."""
         if n_steps < 1:
             return
         c = self.contact
         clock = wallclock.perf_counter()
         moved_sq, speed_sq = kick_drift(self.pos, self.vel, self.omega, self.force, self.torque, self.inv_mass,
                                         self.inv_inertia, 0.5 * self.dt, self.dt, self.pos_at_build)
-        self._tick("integrate", clock)
-        for k in range(n_steps):
-            clock = wallclock.perf_counter()
-            self._reach = math.sqrt(speed_sq) * self.dt
+        clock = self._tick("integrate", clock)
+        forcing = (external is not None,) + tuple(external if external is not None else _NO_FORCING)
+        threads = numba.get_num_threads()
+        steps = dem_steps if threads > 1 and self.n >= SERIAL_BELOW * threads else dem_steps_serial
+        p0, p1, p2 = self._params
+        counts = np.zeros(len(STEP_PARTS), dtype=np.int64)
+        done = 0
+        while done < n_steps:
             if moved_sq > (0.5 * self._list_skin) ** 2:  # a pair may have come within reach unlisted
                 self._rebuild(permute_all=False)
+                moved_sq = 0.0
                 clock = self._tick("rebuild", clock)
-            if external is not None:
-                external(self)
-                self._tick("external", clock)
-            self._body_and_pair_forces()
-            clock = wallclock.perf_counter()
-            # the walls, the half kick that ends this step, and the next step's half kick and drift
-            moved_sq, speed_sq = walls_kick_drift(
-                self.pos, self.vel, self.omega, self.radius, self.mass, self._last_force, self.box,
-                self._wall_active, self._wall_params, self._wall_friction, self._law, c.tangential_damping_ratio,
-                c.rolling_friction, self.dt, self.wall_history, self.force, self.torque, self.inv_mass,
-                self.inv_inertia, k < n_steps - 1, self.pos_at_build)
-            self._tick("walls", clock)
-            self.n_steps += 1
-            self.time += self.dt
+            counts[:] = 0
+            particles = (self.pos, self.vel, self.omega, self.radius, self.mass, self.inv_mass, self.inv_inertia,
+                         self.gravity, self.force, self._last_force, self.torque, self.external_force,
+                         self.external_torque, self.pos_at_build)
+            pairs = (self.row_start, self.neighbor, self.history, self.stripes, self._law, p0, p1, p2,
+                     c.tangential_damping_ratio, c.friction, c.rolling_friction)
+            walls = (self.box, self._wall_active, self._wall_params, self._wall_friction, self.wall_history)
+            reached, moved_sq, speed_sq, self._reach, self.time, swapped = steps(
+                done, n_steps, (0.5 * self._list_skin) ** 2, moved_sq, speed_sq, self.time, self.dt, particles, pairs,
+                walls, forcing, counts)
+            if swapped:
+                self.force, self._last_force = self._last_force, self.force
+            self.n_steps += reached - done
+            done = reached
+            now = wallclock.perf_counter()
+            self._book(now - clock, counts)
+            clock = now
+
+    def _book(self, wall: float, counts: np.ndarray) -> None:
+        """Share ``wall`` seconds of a call of :func:`dem_steps` among its parts in proportion to their counter
+        ticks (all of it to "pairs" where the processor gives no counter)."""
+        total = int(counts.sum())
+        if total <= 0:
+            self.timing["pairs"] += wall
+            return
+        for part, count in zip(STEP_PARTS, counts):
+            self.timing[part] += wall * int(count) / total
 
     # ------------------------------------------------------------------ checkpoints
     _STATE = _PER_PARTICLE + ("row_start", "neighbor", "history", "stripes")

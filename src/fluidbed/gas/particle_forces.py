@@ -71,7 +71,7 @@ def gas_force(i, coef, u_p, pressure_force, vel, dt, external_force, impulse):
     impulse[i, 2] += fz * dt
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, inline="always")
 def apply_gas_forces(coef, u_p, pressure_force, vel, dt, external_force, impulse):
     """:func:`gas_force` for every particle."""
     for i in prange(coef.shape[0]):
