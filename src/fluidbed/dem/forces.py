@@ -119,12 +119,14 @@ def pair_contact(xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, 
             arm_j * cx - mx, arm_j * cy - my, arm_j * cz - mz, hx, hy, hz)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stripe_forces(first, last, pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history,
                    law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Contacts of particles first .. last - 1 with their rows of the half list: each i's sums are kept in
     registers and written once; each partner j receives the opposite force and its own torque. One call per
-    stripe: a call takes a reference to each array, an atomic count that costs more than a row's contacts."""
+    stripe: a call takes a reference to each array, an atomic count that costs more than a row's contacts.
+    NumPy's error model (a division by zero gives inf or nan, which the run's checks catch, instead of a test
+    of every divisor): the K = 16 slice's pair loop 4-7 % faster (BENCHMARKS.md)."""
     params = (p0, p1, p2, damping_ratio, friction, rolling_friction)
     for i in range(first, last):
         xi, yi, zi, vxi, vyi, vzi, wxi, wyi, wzi, ri, inv_i, axi, ayi, azi = sphere_state(

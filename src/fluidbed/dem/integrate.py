@@ -63,7 +63,7 @@ def kick_drift(pos, vel, omega, force, torque, inv_mass, inv_inertia, half_dt, d
     return max_sq, max_vsq
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, inline="always")
 def walls_kick_drift(pos, vel, omega, radius, mass, last_force, box, wall_active, wall_params, wall_friction,
                      law, damping_ratio, rolling_friction, dt, wall_history, force, torque, inv_mass, inv_inertia,
                      drift, pos_at_build):

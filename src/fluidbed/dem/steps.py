@@ -9,12 +9,13 @@ bookkeeping, and each particle loop starts a parallel region (a few µs even on 
 a few hundred particles that was more than the physics (BENCHMARKS.md, "The DEM steps in one compiled
 call").
 
-The kernels of the forcing and of the body and pair forces are inlined (``inline="always"``), so that
-their particle loops run in parallel in :func:`dem_steps` and in one thread, without a region's start, in
-:func:`dem_steps_serial`. The wall pass is not: compiled without ``parallel`` its loop ran 3.7 times slower
-(1 280 particles, one thread; not understood), so both call its parallel kernel. The arithmetic and its
-order are those of the kernels called one by one: the results are the same to the last bit, on any
-number of threads.
+The kernels (forcing, body forces, pair forces, wall pass) are inlined (``inline="always"``), so that their
+particle loops run in parallel in :func:`dem_steps` and in one thread, without a region's start, in
+:func:`dem_steps_serial`. Both are compiled with numba's NumPy error model: with the default (Python's)
+model every division tests its divisor for zero to raise ZeroDivisionError, and the wall pass compiled
+serial that way ran 9 times slower than with the NumPy model (112 against 12 µs for 1 280 particles, one
+thread; 18 µs as the parallel kernel it was). The arithmetic and its order are those of the kernels called one by one: the
+results are the same to the last bit, on any number of threads.
 
 Where the time goes inside is counted with the processor's time-stamp counter (x86; elsewhere
 :func:`cycles` reads 0 and the caller books the whole call under one part).
@@ -95,7 +96,7 @@ def _steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles, pa
     return step, moved_sq, speed_sq, reach, time, swapped
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def dem_steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles, pairs, walls, forcing, counts):
     """Steps ``first`` .. ``n_steps`` - 1 of a call of :meth:`DEMSystem.step`, up to the first that needs a list
     rebuild (a particle moved more than sqrt(``limit_sq``) since the build; not checked at step ``first``, which
@@ -120,7 +121,7 @@ def dem_steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles,
     return _steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles, pairs, walls, forcing, counts)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dem_steps_serial(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles, pairs, walls, forcing,
                      counts):
     """:func:`dem_steps` in one thread, without the start of a parallel region for each particle loop (a few µs
