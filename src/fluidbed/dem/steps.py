@@ -14,8 +14,8 @@ particle loops run in parallel in :func:`dem_steps` and in one thread, without a
 :func:`dem_steps_serial`. Both are compiled with numba's NumPy error model: with the default (Python's)
 model every division tests its divisor for zero to raise ZeroDivisionError, and the wall pass compiled
 serial that way ran 9 times slower than with the NumPy model (112 against 12 µs for 1 280 particles, one
-thread; 18 µs as the parallel kernel it was). The arithmetic and its order are those of the kernels called one by one: the
-results are the same to the last bit, on any number of threads.
+thread; 18 µs as the parallel kernel it was). The arithmetic and its order are those of the kernels
+called one by one: the results are the same to the last bit, on any number of threads.
 
 Where the time goes inside is counted with the processor's time-stamp counter (x86; elsewhere
 :func:`cycles` reads 0 and the caller books the whole call under one part).
@@ -34,7 +34,7 @@ from ..gas.particle_forces import apply_gas_forces
 from .forces import body_forces, pair_forces
 from .integrate import walls_kick_drift
 
-__all__ = ["cycles", "dem_steps", "PARTS"]
+__all__ = ["cycles", "dem_steps", "dem_steps_serial", "PARTS"]
 
 PARTS = ("external", "pairs", "walls")
 """The parts of a step whose counts :func:`dem_steps` adds up, in the order of its ``counts`` array."""
