@@ -189,6 +189,24 @@ def test_one_and_two_threads_agree(settled_bed, monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
+def test_stripes_are_shared_by_cost():
+    """Each colour's stripes go to the threads in contiguous runs that cover them all, of about equal cost (the
+    last step's counter ticks); with no costs yet, in runs of equal numbers of stripes."""
+    from fluidbed.dem.forces import stripe_owners
+
+    owner = np.full(16, -1, dtype=np.int64)
+    cost = np.zeros(16, dtype=np.int64)
+    cost[0::2] = [1, 1, 1, 1, 1, 1, 4, 6]  # colour 0: the last two stripes cost as much as the six before
+    cost[1::2] = 0  # colour 1: nothing measured
+    for colour, expected in ((0, [0, 0, 0, 0, 0, 0, 1, 1]), (1, [0, 0, 0, 0, 1, 1, 1, 1])):
+        stripe_owners(cost, colour, 2, owner)
+        np.testing.assert_array_equal(owner[colour::2], expected)
+    stripe_owners(cost, 0, 3, owner)  # shares of 16 / 3: runs of cost 5, 1 + 4 and 6
+    np.testing.assert_array_equal(owner[0::2], [0, 0, 0, 0, 0, 1, 1, 2])
+    stripe_owners(cost, 0, 1, owner)
+    np.testing.assert_array_equal(owner[0::2], 0)
+
+
 def test_time_step_above_limit_is_refused():
     with pytest.raises(TimeStepError, match="t_c/5"):
         DEMSystem(np.ones(3) * 0.1, np.array([[0.05, 0.05, 0.05]]), R, RHO, dt=1e-3)

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from .contact import contact_force, contact_law
+from .ticks import cycles
 
-__all__ = ["body_force", "body_forces", "elastic_load", "sphere_state", "pair_contact", "pair_forces", "wall_contacts",
-           "wall_forces"]
+__all__ = ["body_force", "body_forces", "elastic_load", "sphere_state", "pair_contact", "pair_forces", "stripe_owners",
+           "wall_contacts", "wall_forces"]
 
 
 @njit(cache=True, inline="always")
@@ -171,24 +173,58 @@ def _stripe_forces(first, last, pos, vel, omega, radius, inv_mass, row_start, ne
         torque[i, 2] += tzi
 
 
+@njit(cache=True)
+def stripe_owners(stripe_cost, colour, n_threads, owner):
+    """Share the stripes of one colour (stripe 2 s + ``colour``) among ``n_threads`` threads in contiguous runs
+    of about equal cost: stripe s goes to the thread whose share of the colour's total ``stripe_cost`` holds the
+    middle of the stripe's own (``owner[stripe]``, 0 .. n_threads - 1). Where the costs are all zero (no counter,
+    or the first step) the runs are of equal numbers of stripes."""
+    n_this = (stripe_cost.shape[0] - colour + 1) // 2
+    total = 0
+    for s in range(n_this):
+        total += stripe_cost[2 * s + colour]
+    before = 0
+    for s in range(n_this):
+        stripe = 2 * s + colour
+        cost = stripe_cost[stripe]
+        if total > 0:
+            owner[stripe] = min((2 * before + cost) * n_threads // (2 * total), n_threads - 1)
+        else:
+            owner[stripe] = s * n_threads // n_this
+        before += cost
+
+
 @njit(parallel=True, cache=True, inline="always")
-def pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history, stripes,
-                law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
+def pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history, stripes, stripe_cost,
+                n_threads, law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque):
     """Add the contact forces and torques of all pairs in the half list to ``force`` and ``torque``.
 
     ``law`` and (p0, p1, p2): the contact law and its parameters (:func:`fluidbed.dem.contact.contact_law`).
     Stripes of even index run in parallel first, then the odd ones: a stripe only writes its own
     particles and those of the first column of the next stripe, so threads never collide and the
     summation order is the same for any thread count.
+
+    Each of ``n_threads`` threads runs a contiguous run of the colour's stripes, balanced by what each stripe cost
+    at the last call (``stripe_cost``, time-stamp counter ticks, (n_stripes,) int64: read, then overwritten;
+    :func:`stripe_owners`). The stripes hold equal numbers of particles, but not equal work: in a bubbling bed
+    a particle of the dense bottom cost half what one of the bubbling region above did (BENCHMARKS.md). Which
+    thread runs a stripe changes no result.
     """
     n_stripes = stripes.shape[0] - 1
+    owner = np.empty(n_stripes, dtype=np.int64)
     for colour in range(2):
         n_this = (n_stripes - colour + 1) // 2
-        for s in prange(n_this):
-            stripe = 2 * s + colour
-            _stripe_forces(stripes[stripe], stripes[stripe + 1], pos, vel, omega, radius, inv_mass, row_start,
-                           neighbor, last_force, history, law, p0, p1, p2, damping_ratio, friction, rolling_friction,
-                           reach, dt, force, torque)
+        stripe_owners(stripe_cost, colour, n_threads, owner)
+        for t in prange(n_threads):
+            for s in range(n_this):
+                stripe = 2 * s + colour
+                if owner[stripe] != t:
+                    continue
+                start = cycles()
+                _stripe_forces(stripes[stripe], stripes[stripe + 1], pos, vel, omega, radius, inv_mass, row_start,
+                               neighbor, last_force, history, law, p0, p1, p2, damping_ratio, friction,
+                               rolling_friction, reach, dt, force, torque)
+                stripe_cost[stripe] = cycles() - start
 
 
 @njit(cache=True, inline="always")

@@ -17,44 +17,26 @@ serial that way ran 9 times slower than with the NumPy model (112 against 12 µs
 thread; 18 µs as the parallel kernel it was). The arithmetic and its order are those of the kernels
 called one by one: the results are the same to the last bit, on any number of threads.
 
-Where the time goes inside is counted with the processor's time-stamp counter (x86; elsewhere
-:func:`cycles` reads 0 and the caller books the whole call under one part).
+Where the time goes inside is counted with the processor's time-stamp counter
+(:func:`fluidbed.dem.ticks.cycles`; on processors without one it reads 0 and the caller books the whole call
+under one part).
 """
 
 from __future__ import annotations
 
 import math
-import platform
 
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
 from ..gas.particle_forces import apply_gas_forces
 from .forces import body_forces, pair_forces
 from .integrate import walls_kick_drift
+from .ticks import cycles
 
-__all__ = ["cycles", "dem_steps", "dem_steps_serial", "PARTS"]
+__all__ = ["dem_steps", "dem_steps_serial", "PARTS"]
 
 PARTS = ("external", "pairs", "walls")
 """The parts of a step whose counts :func:`dem_steps` adds up, in the order of its ``counts`` array."""
-
-_TSC = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
-
-
-@intrinsic
-def cycles(typingctx):
-    """The time-stamp counter (``llvm.readcyclecounter``, rdtsc) on x86; 0 on other processors, where the
-    instruction may not be readable from user space. Ticks at a constant rate on processors with an
-    invariant counter (``constant_tsc``): a measure of wall time, not of work."""
-
-    def codegen(context, builder, signature, args):
-        if not _TSC:
-            return ir.Constant(ir.IntType(64), 0)
-        fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
-        return builder.call(fn, [])
-
-    return types.int64(), codegen
 
 
 @njit(cache=True, inline="always")
@@ -63,7 +45,8 @@ def _steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles, pa
     cannot be inlined: the arrays come in four tuples)."""
     (pos, vel, omega, radius, mass, inv_mass, inv_inertia, gravity, force, last_force, torque, external_force,
      external_torque, pos_at_build) = particles
-    row_start, neighbor, history, stripes, law, p0, p1, p2, damping_ratio, friction, rolling_friction = pairs
+    (row_start, neighbor, history, stripes, stripe_cost, n_threads, law, p0, p1, p2, damping_ratio, friction,
+     rolling_friction) = pairs
     box, wall_active, wall_params, wall_friction, wall_history = walls
     forced, coef, u_p, pressure_force, impulse = forcing
     swapped = False
@@ -80,8 +63,8 @@ def _steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles, pa
         force, last_force = last_force, force
         swapped = not swapped
         body_forces(mass, gravity, external_force, external_torque, force, torque)
-        pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history, stripes, law, p0, p1,
-                    p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque)
+        pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_force, history, stripes, stripe_cost,
+                    n_threads, law, p0, p1, p2, damping_ratio, friction, rolling_friction, reach, dt, force, torque)
         t2 = cycles()
         moved_sq, speed_sq = walls_kick_drift(pos, vel, omega, radius, mass, last_force, box, wall_active,
                                               wall_params, wall_friction, law, damping_ratio, rolling_friction, dt,
@@ -103,16 +86,17 @@ def dem_steps(first, n_steps, limit_sq, moved_sq, speed_sq, time, dt, particles,
     the caller checked); the particle loops run in parallel.
 
     ``particles`` = (pos, vel, omega, radius, mass, 1/mass, 1/inertia, gravity, force, last_force, torque,
-    external_force, external_torque, pos_at_build), ``pairs`` = (row_start, neighbor, history, stripes, law, p0,
-    p1, p2, damping ratio, friction, rolling friction), ``walls`` = (box, active, params, friction, history),
-    ``forcing`` = (forced, coef, u_p, pressure_force, impulse): the arguments of the kernels below.
+    external_force, external_torque, pos_at_build), ``pairs`` = (row_start, neighbor, history, stripes, stripe cost,
+    threads, law, p0, p1, p2, damping ratio, friction, rolling friction), ``walls`` = (box, active, params, friction,
+    history), ``forcing`` = (forced, coef, u_p, pressure_force, impulse): the arguments of the kernels below.
 
     Each step: the gas forcing into external_force when ``forced``
     (:func:`fluidbed.gas.particle_forces.apply_gas_forces`), the force buffers swapped (force becomes the step's,
     last_force the last step's), the body and pair forces, and the wall pass that ends the step with its half
     kick and, unless it is the last of the call, gives the next step's half kick and drift (``moved_sq`` and
     ``speed_sq``, the largest squared displacement since the build [m^2] and squared speed [m^2/s^2] after
-    it). ``counts`` (3,) gets the counter ticks of each of :data:`PARTS` added (:func:`cycles`).
+    it). ``counts`` (3,) gets the counter ticks of each of :data:`PARTS` added
+    (:func:`fluidbed.dem.ticks.cycles`).
 
     Returns (the step reached, moved_sq, speed_sq, the pair reach of its last step [m], the time [s], whether the
     two force buffers ended swapped): the arrays are updated in place, the caller swaps its references to the

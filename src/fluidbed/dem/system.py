@@ -195,6 +195,7 @@ class DEMSystem:
         self.history = np.zeros((0, 3))
         self.row_start = np.zeros(n + 1, dtype=np.int64)
         self.neighbor = np.zeros(0, dtype=np.int32)
+        self.stripe_cost = np.zeros(0, dtype=np.int64)
         self.pos_at_build = self.pos.copy()
         self._scratch = np.empty((n, 3))  # three columns of the arrays being permuted at a rebuild
         self._row_capacity = 16  # room per row of the list build (grows to the longest row seen)
@@ -270,9 +271,17 @@ class DEMSystem:
         carry_history(perm, row_start, neighbor, self.row_start, self.neighbor, self.history, history)
         self.row_start, self.neighbor, self.history = row_start, neighbor, history
         self.stripes = stripe_bounds(cell_start, self._grid, self.n_stripes)
+        self._keep_stripe_cost()
         self.pos_at_build = self.pos.copy()
         self._list_skin = self.skin
         self.n_rebuilds += 1
+
+    def _keep_stripe_cost(self) -> None:
+        """Keep each stripe's cost of its last pair loop (counter ticks) where the number of stripes is unchanged: a
+        stripe holds the same share of the particles after a rebuild, so about the same part of the bed, and the pair
+        loop balances its threads by these costs (:func:`fluidbed.dem.forces.pair_forces`)."""
+        if self.stripe_cost.shape[0] != self.stripes.shape[0] - 1:
+            self.stripe_cost = np.zeros(self.stripes.shape[0] - 1, dtype=np.int64)
 
     def _permute(self, array: np.ndarray, perm: np.ndarray) -> None:
         """array[i] = array[perm[i]] in place (rows of any shape)."""
@@ -350,8 +359,9 @@ class DEMSystem:
         body_forces(self.mass, self.gravity, self.external_force, self.external_torque, self.force, self.torque)
         p0, p1, p2 = self._params
         pair_forces(self.pos, self.vel, self.omega, self.radius, self.inv_mass, self.row_start, self.neighbor,
-                    last, self.history, self.stripes, self._law, p0, p1, p2, c.tangential_damping_ratio, c.friction,
-                    c.rolling_friction, self._reach, self.dt, self.force, self.torque)
+                    last, self.history, self.stripes, self.stripe_cost, numba.get_num_threads(), self._law, p0, p1, p2,
+                    c.tangential_damping_ratio, c.friction, c.rolling_friction, self._reach, self.dt, self.force,
+                    self.torque)
         self._tick("pairs", clock)
 
     def _tick(self, part: str, since: float) -> float:
@@ -373,7 +383,10 @@ class DEMSystem:
         clock = self._tick("integrate", clock)
         forcing = (external is not None,) + tuple(external if external is not None else _NO_FORCING)
         threads = numba.get_num_threads()
-        steps = dem_steps if threads > 1 and self.n >= SERIAL_BELOW * threads else dem_steps_serial
+        if threads < 2 or self.n < SERIAL_BELOW * threads:
+            steps, threads = dem_steps_serial, 1
+        else:
+            steps = dem_steps
         p0, p1, p2 = self._params
         counts = np.zeros(len(STEP_PARTS), dtype=np.int64)
         done = 0
@@ -386,8 +399,8 @@ class DEMSystem:
             particles = (self.pos, self.vel, self.omega, self.radius, self.mass, self.inv_mass, self.inv_inertia,
                          self.gravity, self.force, self._last_force, self.torque, self.external_force,
                          self.external_torque, self.pos_at_build)
-            pairs = (self.row_start, self.neighbor, self.history, self.stripes, self._law, p0, p1, p2,
-                     c.tangential_damping_ratio, c.friction, c.rolling_friction)
+            pairs = (self.row_start, self.neighbor, self.history, self.stripes, self.stripe_cost, threads, self._law, p0,
+                     p1, p2, c.tangential_damping_ratio, c.friction, c.rolling_friction)
             walls = (self.box, self._wall_active, self._wall_params, self._wall_friction, self.wall_history)
             reached, moved_sq, speed_sq, self._reach, self.time, swapped = steps(
                 done, n_steps, (0.5 * self._list_skin) ** 2, moved_sq, speed_sq, self.time, self.dt, particles, pairs,
@@ -428,6 +441,7 @@ class DEMSystem:
         self.n_rebuilds = int(state["n_rebuilds"])
         self.dt = float(state["dt"])
         self._list_skin = float(state["skin"])  # (the next rebuild takes this engine's skin)
+        self._keep_stripe_cost()
 
     def bytes_per_particle(self) -> float:
         """Memory held by the engine's arrays per particle [B]."""
