@@ -141,12 +141,7 @@ def contact_force(
     # the elastic force's change over the last step (the overlap was delta - v_n dt): all of it at the first
     # touch, else S_n times the overlap's change (exact for the linear law)
     before = delta - vn * dt
-    if before <= 0.0:
-        change = f_el
-    elif delta > 0.0:
-        change = s_n * (delta - before)
-    else:
-        change = -s_n * before
+    change = f_el if before <= 0.0 else (s_n * (delta - before) if delta > 0.0 else -s_n * before)
     half = 0.5 * dt / m_eff
     damp = eta_n * half
     v_mid = vn + (0.5 * dt * an * (1.0 - damp) - change * half) / (1.0 + damp)
@@ -166,40 +161,32 @@ def contact_force(
     vty = vry - vn * ny
     vtz = vrz - vn * nz
     # rotate the stored displacement into the current tangent plane, keeping its length
+    # (written without branches: a contact's first step, with no history, gives hn = 0 and s = 1, the same bits)
     h_sq = hx * hx + hy * hy + hz * hz
-    if h_sq > 0.0:
-        hn = hx * nx + hy * ny + hz * nz
-        hx -= hn * nx
-        hy -= hn * ny
-        hz -= hn * nz
-        p_sq = hx * hx + hy * hy + hz * hz
-        if p_sq > 0.0:
-            s = math.sqrt(h_sq / p_sq)
-            hx *= s
-            hy *= s
-            hz *= s
-    hx += vtx * dt
-    hy += vty * dt
-    hz += vtz * dt
+    hn = hx * nx + hy * ny + hz * nz
+    hx -= hn * nx
+    hy -= hn * ny
+    hz -= hn * nz
+    p_sq = hx * hx + hy * hy + hz * hz
+    s = math.sqrt(h_sq / p_sq) if p_sq > 0.0 else 1.0
+    hx = hx * s + vtx * dt
+    hy = hy * s + vty * dt
+    hz = hz * s + vtz * dt
     eta_t = tangential_damping_ratio * eta_n
     ftx = -kt * hx - eta_t * vtx
     fty = -kt * hy - eta_t * vty
     ftz = -kt * hz - eta_t * vtz
     ft_sq = ftx * ftx + fty * fty + ftz * ftz
     cap = friction * abs(fn)
-    if ft_sq > cap * cap:
-        s = cap / math.sqrt(ft_sq)
-        ftx *= s
-        fty *= s
-        ftz *= s
-        if kt > 0.0:
-            hx = -(ftx + eta_t * vtx) / kt
-            hy = -(fty + eta_t * vty) / kt
-            hz = -(ftz + eta_t * vtz) / kt
-        else:
-            hx = 0.0
-            hy = 0.0
-            hz = 0.0
+    slip = ft_sq > cap * cap
+    s = cap / math.sqrt(ft_sq) if slip else 1.0
+    ftx *= s
+    fty *= s
+    ftz *= s
+    if slip:
+        hx = -(ftx + eta_t * vtx) / kt if kt > 0.0 else 0.0
+        hy = -(fty + eta_t * vty) / kt if kt > 0.0 else 0.0
+        hz = -(ftz + eta_t * vtz) / kt if kt > 0.0 else 0.0
     mx = 0.0
     my = 0.0
     mz = 0.0
