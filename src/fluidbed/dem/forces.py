@@ -207,8 +207,8 @@ def pair_forces(pos, vel, omega, radius, inv_mass, row_start, neighbor, last_for
     Each of ``n_threads`` threads runs a contiguous run of the colour's stripes, balanced by what each stripe cost
     at the last call (``stripe_cost``, time-stamp counter ticks, (n_stripes,) int64: read, then overwritten;
     :func:`stripe_owners`). The stripes hold equal numbers of particles, but not equal work: in a bubbling bed
-    a particle of the dense bottom cost half what one of the bubbling region above did (BENCHMARKS.md). Which
-    thread runs a stripe changes no result.
+    a particle of the loose bottom, above the distributor, cost half what one of the denser bed above it did
+    (BENCHMARKS.md). Which thread runs a stripe changes no result.
     """
     n_stripes = stripes.shape[0] - 1
     owner = np.empty(n_stripes, dtype=np.int64)
