@@ -343,7 +343,7 @@ def readme(r: dict) -> str:
         "[`examples/validation/vanwachem/vanwachem.toml`](../../../examples/validation/vanwachem/vanwachem.toml)"
         + "".join(f", **{key} = {value}**" for key, value in c.get("changed", [])) + ": "
         f"{c['particles']:,} spheres, d = {1e3 * c['diameter']:.4g} mm, ρp = {c['particle_density']:g} kg/m³, in a "
-        f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; linear spring k = {c['stiffness']:g} N/m, e = "
+        f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; {_contact_law(c)}, e = "
         f"{c['restitution']:g}, μ = {c['friction']:g} (walls the same); gas ρf = {c['gas_density']:g} kg/m³, "
         f"μ = {c['gas_viscosity']:.3g} Pa s, U0 = {c['u0']:g} m/s {_inflow(c)}, {c['drag']} drag, grid {c['nx']} × {c['nz']} "
         f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, front/back walls without friction; "
@@ -390,6 +390,13 @@ def _running_line(a: dict) -> str:
             f"{min(inside):.3g}–{max(inside):.3g} Hz over {len(inside)} windows (frequency_in_time.png).")
 
 
+def _contact_law(c: dict) -> str:
+    """The normal contact law and its stiffness as run."""
+    if c["contact_model"] == "hertz_mindlin":
+        return f"Hertz–Mindlin E = {c['young_modulus']:g} Pa, ν = {c['poisson_ratio']:g}"
+    return f"linear spring k = {c['stiffness']:g} N/m"
+
+
 def _inflow(c: dict) -> str:
     """How the gas enters: fixed on every cell, or through a plate from a plenum."""
     drop = c.get("distributor_pressure_drop")
@@ -400,6 +407,8 @@ def _case_info(case) -> dict:
     p, g = case.particles, case.gas
     return {"particles": p.count, "diameter": p.diameter, "particle_density": p.density,
             "domain": [case.domain.lx, case.domain.ly, case.domain.lz], "stiffness": case.contact.stiffness,
+            "contact_model": case.contact.model, "young_modulus": case.contact.young_modulus,
+            "poisson_ratio": case.contact.poisson_ratio,
             "restitution": case.contact.restitution, "friction": case.contact.friction, "gas_density": g.density,
             "gas_viscosity": g.viscosity, "u0": g.u0, "distributor_pressure_drop": g.distributor_pressure_drop,
             "drag": g.drag, "nx": g.nx, "nz": g.nz,
