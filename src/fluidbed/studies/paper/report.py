@@ -95,7 +95,7 @@ def _readme(results: dict) -> str:
         "",
         f"Made by `{results['command']}` on {results['date']}.",
         "",
-        f"fluidbed {m['fluidbed']}, numpy {m['numpy']}, numba {m['numba']} ({m['numba_threads']} threads), "
+        f"fluidbed {m['fluidbed']}, numpy {m['numpy']}, numba {m['numba']} ({m['numba_threads']} thread{'' if m['numba_threads'] == 1 else 's'}), "
         f"python {m['python']}; machine: {m['cpu']}, {m['cores']} cores; load average (1, 5, 15 min) "
         f"{load['start']} at the start of this call and {load['end']} at its end (`{results['uptime']['end']}`).",
         "",
