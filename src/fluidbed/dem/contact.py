@@ -183,10 +183,14 @@ def contact_force(
     ftx *= s
     fty *= s
     ftz *= s
-    if slip:
-        hx = -(ftx + eta_t * vtx) / kt if kt > 0.0 else 0.0
-        hy = -(fty + eta_t * vty) / kt if kt > 0.0 else 0.0
-        hz = -(ftz + eta_t * vtz) / kt if kt > 0.0 else 0.0
+    if slip and kt > 0.0:
+        hx = -(ftx + eta_t * vtx) / kt
+        hy = -(fty + eta_t * vty) / kt
+        hz = -(ftz + eta_t * vtz) / kt
+    elif slip:
+        hx = 0.0
+        hy = 0.0
+        hz = 0.0
     mx = 0.0
     my = 0.0
     mz = 0.0
