@@ -53,6 +53,10 @@ def test_study_runs_reports_continues_and_compares_a_changed_case(vw, tmp_path, 
     assert a["highest_top_frames"] >= 1 and a["bed_height_min"] <= a["highest_top_mean"] < 0.15
     text = (out / "README.md").read_text(encoding="utf-8")
     assert "**A short run: simulated to t = 0.4 s" in text and "| dominant frequency of the pressure at 45 mm" in text
+    # the case line names the gas condition of the front/back walls as run
+    assert "no gas friction on the front/back walls" in text and "Hele-Shaw, 12" not in text
+    with_friction = vw.readme({**r, "case": {**r["case"], "wall_friction": True}})
+    assert "the gas's friction on the front/back walls (Hele-Shaw" in with_friction
     assert all((out / f).stat().st_size > 1000 for f in r["figures"])
     # the running frequency: windows of half this short record, slid by a fifth of a window
     rf = a["running_frequency"]
@@ -98,6 +102,7 @@ def test_set_changes_the_studied_case_and_a_bad_key_is_one_line(vw, tmp_path, mo
     assert studied[0].contact.rolling_friction == 0.025
     assert vw._case_info(studied[0])["changed"] == [["contact.rolling_friction", 0.025]]
     assert vw._case_info(load_case(vw.CASE_FILE))["changed"] == []
+    assert vw._case_info(vw.case_with(["gas.wall_friction=true"]))["wall_friction"] is True
     assert vw.main(["--runs", str(tmp_path), "--set", "contact.rolling=0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "contact.rolling" in err[0] and "rolling_friction" in err[0]

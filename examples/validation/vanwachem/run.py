@@ -366,8 +366,10 @@ def readme(r: dict) -> str:
         f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; {_contact_law(c)}, e = "
         f"{c['restitution']:g}, μ = {c['friction']:g} (walls the same); gas ρf = {c['gas_density']:g} kg/m³, "
         f"μ = {c['gas_viscosity']:.3g} Pa s, U0 = {c['u0']:g} m/s {_inflow(c)}, {c['drag']} drag, grid {c['nx']} × {c['nz']} "
-        f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, no gas friction on the front/back walls (no Hele-Shaw term); "
-        f"DEM dt = {c['dt']:.4g} s.",
+        f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, "
+        + ("the gas's friction on the front/back walls (Hele-Shaw, 12 μ u / ly²)" if c.get("wall_friction") else
+           "no gas friction on the front/back walls (no Hele-Shaw term)")
+        + f"; DEM dt = {c['dt']:.4g} s.",
         "",
         _cost_line(r, m),
         "",
@@ -448,7 +450,8 @@ def _case_info(case) -> dict:
             "restitution": case.contact.restitution, "friction": case.contact.friction, "gas_density": g.density,
             "gas_viscosity": g.viscosity, "u0": g.u0, "distributor_pressure_drop": g.distributor_pressure_drop,
             "drag": g.drag, "nx": g.nx, "nz": g.nz,
-            "cell_over_d": case.domain.lx / g.nx / p.diameter, "side_walls": g.side_walls, "dt": scale(case).dt,
+            "cell_over_d": case.domain.lx / g.nx / p.diameter, "side_walls": g.side_walls,
+            "wall_friction": g.wall_friction, "dt": scale(case).dt,
             "frame_interval": case.time.frame_interval,
             "changed": _changes(case)}
 
