@@ -103,6 +103,9 @@ def test_set_changes_the_studied_case_and_a_bad_key_is_one_line(vw, tmp_path, mo
     assert vw._case_info(studied[0])["changed"] == [["contact.rolling_friction", 0.025]]
     assert vw._case_info(load_case(vw.CASE_FILE))["changed"] == []
     assert vw._case_info(vw.case_with(["gas.wall_friction=true"]))["wall_friction"] is True
+    assert vw._walls(vw._case_info(load_case(vw.CASE_FILE))) == "walls the same"
+    slippery = vw._case_info(vw.case_with(["walls.front.friction=0", "walls.back.friction=0"]))
+    assert vw._walls(slippery) == "walls the same but front and back: e = 0.9, μ = 0"
     assert vw.main(["--runs", str(tmp_path), "--set", "contact.rolling=0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "contact.rolling" in err[0] and "rolling_friction" in err[0]

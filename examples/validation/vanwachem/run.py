@@ -364,7 +364,7 @@ def readme(r: dict) -> str:
         + "".join(f", **{key} = {value}**" for key, value in c.get("changed", [])) + ": "
         f"{c['particles']:,} spheres, d = {1e3 * c['diameter']:.4g} mm, ρp = {c['particle_density']:g} kg/m³, in a "
         f"{' × '.join(f'{v:g}' for v in c['domain'])} m box; {_contact_law(c)}, e = "
-        f"{c['restitution']:g}, μ = {c['friction']:g} (walls the same); gas ρf = {c['gas_density']:g} kg/m³, "
+        f"{c['restitution']:g}, μ = {c['friction']:g} ({_walls(c)}); gas ρf = {c['gas_density']:g} kg/m³, "
         f"μ = {c['gas_viscosity']:.3g} Pa s, U0 = {c['u0']:g} m/s {_inflow(c)}, {c['drag']} drag, grid {c['nx']} × {c['nz']} "
         f"(cells {c['cell_over_d']:.3g} d), side walls {c['side_walls']}, "
         + ("the gas's friction on the front/back walls (Hele-Shaw, 12 μ u / ly²)" if c.get("wall_friction") else
@@ -441,13 +441,28 @@ def _inflow(c: dict) -> str:
     return "uniform" if drop is None else f"through a {drop:g} Pa plate from a plenum"
 
 
+def _walls(c: dict) -> str:
+    """The particles' walls against the particles' own contact: 'walls the same', or which walls differ and how."""
+    names = ("left", "right", "front", "back", "bottom", "top")
+    own = (c["restitution"], c["friction"])
+    groups: dict[tuple, list[str]] = {}
+    for name, wall in zip(names, c.get("walls", [own] * 6)):
+        if tuple(wall) != own:
+            groups.setdefault(tuple(wall), []).append(name)
+    if not groups:
+        return "walls the same"
+    return "walls the same but " + "; ".join(f"{' and '.join(n)}: e = {e:g}, μ = {mu:g}"
+                                              for (e, mu), n in groups.items())
+
+
 def _case_info(case) -> dict:
     p, g = case.particles, case.gas
     return {"particles": p.count, "diameter": p.diameter, "particle_density": p.density,
             "domain": [case.domain.lx, case.domain.ly, case.domain.lz], "stiffness": case.contact.stiffness,
             "contact_model": case.contact.model, "young_modulus": case.contact.young_modulus,
             "poisson_ratio": case.contact.poisson_ratio,
-            "restitution": case.contact.restitution, "friction": case.contact.friction, "gas_density": g.density,
+            "restitution": case.contact.restitution, "friction": case.contact.friction,
+            "walls": case.walls.resolved(), "gas_density": g.density,
             "gas_viscosity": g.viscosity, "u0": g.u0, "distributor_pressure_drop": g.distributor_pressure_drop,
             "drag": g.drag, "nx": g.nx, "nz": g.nz,
             "cell_over_d": case.domain.lx / g.nx / p.diameter, "side_walls": g.side_walls,
