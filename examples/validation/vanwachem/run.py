@@ -42,6 +42,7 @@ from fluidbed.analysis.data import case_value
 from fluidbed.analysis.figures import plot_pressure_spectrum, plot_void_fraction_series
 from fluidbed.case import CaseError, apply_setting, case_differences, case_from_dict, editable, load_case
 from fluidbed.correlations import G
+from fluidbed.dem.system import WALL_NAMES
 from fluidbed.machine import load_average, machine_info
 from fluidbed.studies.formatting import write_report_folder
 from fluidbed.io.run_folder import RunFolder, RunFolderError
@@ -443,10 +444,9 @@ def _inflow(c: dict) -> str:
 
 def _walls(c: dict) -> str:
     """The particles' walls against the particles' own contact: 'walls the same', or which walls differ and how."""
-    names = ("left", "right", "front", "back", "bottom", "top")
     own = (c["restitution"], c["friction"])
     groups: dict[tuple, list[str]] = {}
-    for name, wall in zip(names, c.get("walls", [own] * 6)):
+    for name, wall in zip(WALL_NAMES, c.get("walls", [own] * 6)):
         if tuple(wall) != own:
             groups.setdefault(tuple(wall), []).append(name)
     if not groups:
