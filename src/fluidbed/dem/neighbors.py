@@ -109,7 +109,12 @@ def _scan_forward(first, last, pos, radius, skin, order, counts, inv_size, cell_
     are five runs of particles: the rest of i's own row of cells (from i + 1), the next row along the
     middle axis, and the three rows of the next major-axis column. Writes the first ``rows.shape[1]``
     neighbours of i to ``rows[i]`` (in increasing j) and how many there are to ``row_count[i]``. One call
-    per block of particles: a call takes a reference to each array (an atomic count)."""
+    per block of particles: a call takes a reference to each array (an atomic count).
+
+    Every candidate is written to the row's next free slot, and the count moves on only when it lies within
+    reach: the test, true for about one candidate in five in a bed and not predictable, is not a branch
+    (with the branch the scan took 1.6 times as long in the developed K = 16 bed, BENCHMARKS.md)."""
+    capacity = rows.shape[1]
     for i in range(first, last):
         c0 = _cell_index(pos[i, order[0]], inv_size[0], counts[0])
         c1 = _cell_index(pos[i, order[1]], inv_size[1], counts[1])
@@ -137,10 +142,9 @@ def _scan_forward(first, last, pos, radius, skin, order, counts, inv_size, cell_
                 dy = pos[j, 1] - yi
                 dz = pos[j, 2] - zi
                 reach = ri + radius[j]
-                if dx * dx + dy * dy + dz * dz < reach * reach:
-                    if n_found < rows.shape[1]:
-                        rows[i, n_found] = j
-                    n_found += 1
+                if n_found < capacity:
+                    rows[i, n_found] = j
+                n_found += dx * dx + dy * dy + dz * dz < reach * reach
         row_count[i] = n_found
 
 
