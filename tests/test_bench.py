@@ -29,6 +29,8 @@ def test_bench_bed_times_the_developed_bed_and_splits_the_time(case_file, capsys
     assert r["split"]["pairs"] > 0 and r["split"]["gas"] > 0 and r["split"]["output"] > 0
     assert r["dem_steps_per_gas_step"] == pytest.approx(r["dem_steps"] / r["gas_steps"])
     assert r["rebuilds"] == 0 or r["steps_per_rebuild"] == pytest.approx(r["dem_steps"] / r["rebuilds"])
+    # the rebuilds' parts are timed inside the rebuilds (tests/test_dem.py): together no more than they
+    assert sum(r["rebuild_split"].values()) <= r["split"]["rebuild"] * (1 + 1e-9)
     assert 0 < r["contacts_per_particle"] <= r["list_entries_per_particle"]
     q = r["speed_quantiles_m_s"]
     assert 0 <= q["0.5"] <= q["0.9"] <= q["0.99"] <= q["1.0"]

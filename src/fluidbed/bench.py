@@ -174,7 +174,8 @@ def bench_bed(case: Case, t: float = 0.2, develop: float = 2.0, source: str | Pa
     simulated seconds (cached), and is timed over ``t`` simulated seconds with everything a run
     does: DEM, list rebuilds, coupling, gas, the stability checks and the frame output (to a
     temporary folder). ``particle_steps_per_s`` is N x DEM steps / wall time; ``split`` is the wall
-    time per simulated second [s/s] of each part.
+    time per simulated second [s/s] of each part, and ``rebuild_split`` that of the list rebuilds' parts
+    (:data:`fluidbed.dem.system.REBUILD_PARTS`; on the GPU, whose list build is not split, zeros).
     """
     from .runner import CHECKPOINT, run_folder_case
 
@@ -201,7 +202,7 @@ def bench_bed(case: Case, t: float = 0.2, develop: float = 2.0, source: str | Pa
         t0 = sim.time
         sim.run(t0 + min(0.01, 0.1 * t))  # compile, warm the caches
         dem, coupling = sim.dem, sim.coupling
-        for timing in (dem.timing, coupling.timing, sim.timing):
+        for timing in (dem.timing, dem.rebuild_timing, coupling.timing, sim.timing):
             for k in timing:
                 timing[k] = 0.0
         steps0, rebuilds0, advances0, time0 = dem.n_steps, dem.n_rebuilds, sim.n_advances, sim.time
@@ -230,6 +231,7 @@ def bench_bed(case: Case, t: float = 0.2, develop: float = 2.0, source: str | Pa
         "wall_per_simulated_s": wall / simulated,
         "split": {k: v / simulated for k, v in parts.items()},
         "rebuilds": int(rebuilds), "steps_per_rebuild": steps / rebuilds if rebuilds else None,
+        "rebuild_split": {k: v / simulated for k, v in dem.rebuild_timing.items()},
         "gas_steps": int(sim.n_advances - advances0),
         "dem_steps_per_gas_step": steps / max(sim.n_advances - advances0, 1),
         "list_entries_per_particle": final["dem_neighbor"].shape[0] / dem.n,

@@ -31,6 +31,11 @@ WALL_NAMES = ("left", "right", "front", "back", "bottom", "top")
 #: (:func:`fluidbed.dem.steps.dem_steps`), whose wall time is shared among them by its counter ticks.
 TIMED_PARTS = ("integrate", "rebuild", "external", "pairs", "walls")
 
+#: the parts of a list rebuild whose wall-clock time :attr:`DEMSystem.rebuild_timing` sums [s]: the sort by cell,
+#: the permutation of the particle arrays, the list build (row fill and packing), the history carried over, and
+#: the rest (stripes, positions at the build). Their sum is the "rebuild" of :data:`TIMED_PARTS`.
+REBUILD_PARTS = ("sort", "permute", "build", "carry", "other")
+
 
 SKIN = 0.4
 """Default Verlet skin of the neighbour list, in largest diameters. In a bubbling bed the fastest
@@ -175,6 +180,7 @@ class DEMSystem:
         self.n_steps = 0
         self.n_rebuilds = 0
         self.timing = dict.fromkeys(TIMED_PARTS, 0.0)
+        self.rebuild_timing = dict.fromkeys(REBUILD_PARTS, 0.0)
         c = self.contact
         self._law = c.law.code
         self._params = c.law.parameters(c, c.restitution)
@@ -252,7 +258,9 @@ class DEMSystem:
         self._rebuild(permute_all=True)
 
     def _rebuild(self, permute_all: bool) -> None:
+        clock = wallclock.perf_counter()
         perm, cell_start = sort_by_cell(self.pos, self._grid)
+        clock = self._tick_rebuild("sort", clock)
         n = self.n
         names = [k for k in self._PER_PARTICLE if permute_all or k not in self._RECOMPUTED]
         for name in names:
@@ -263,18 +271,28 @@ class DEMSystem:
             self._permute(a, perm)
         for array in self.attached.values():
             self._permute(array, perm)
+        clock = self._tick_rebuild("permute", clock)
         row_start, neighbor = build_pair_list(self.pos, self.radius, self.skin, self._grid, cell_start,
                                               self._row_capacity)
         if n:
             self._row_capacity = max(self._row_capacity, int(np.diff(row_start).max()))
+        clock = self._tick_rebuild("build", clock)
         history = np.empty((neighbor.shape[0], 3))
         carry_history(perm, row_start, neighbor, self.row_start, self.neighbor, self.history, history)
+        clock = self._tick_rebuild("carry", clock)
         self.row_start, self.neighbor, self.history = row_start, neighbor, history
         self.stripes = stripe_bounds(cell_start, self._grid, self.n_stripes)
         self._keep_stripe_cost()
         self.pos_at_build = self.pos.copy()
         self._list_skin = self.skin
         self.n_rebuilds += 1
+        self._tick_rebuild("other", clock)
+
+    def _tick_rebuild(self, part: str, since: float) -> float:
+        """Add the wall-clock time since ``since`` to ``rebuild_timing[part]``; returns now [s]."""
+        now = wallclock.perf_counter()
+        self.rebuild_timing[part] += now - since
+        return now
 
     def _keep_stripe_cost(self) -> None:
         """Keep each stripe's cost of its last pair loop (counter ticks) where the number of stripes is unchanged: a
