@@ -147,14 +147,13 @@ def test_elastic_frictionless_gas_conserves_energy():
 
 
 def test_rebuild_parts_are_timed_inside_the_rebuilds():
-    """The list rebuilds inside the steps of a granular gas are timed part by part (sort, permutation, build,
-    history, the rest): each part is booked, and the parts, timed inside the rebuilds, sum to no more than the
-    rebuilds' time (how much less depends on the machine's load: not asserted)."""
+    """The list rebuilds of a granular gas (the constructor's and those its steps trigger) are timed part by part
+    (sort, permutation, build, history, the rest): each part is booked, and the parts, timed inside the rebuilds,
+    sum to no more than the rebuilds' time (how much less depends on the machine's load: not asserted)."""
     rng = np.random.default_rng(5)
     box = np.array([0.04, 0.04, 0.04])
     s = DEMSystem(box, lattice_fill(box, 300, D, rng), R, RHO, gravity=NO_GRAVITY)
     s.vel[:] = rng.normal(0.0, 0.5, size=(s.n, 3))
-    s.rebuild_timing = dict.fromkeys(system.REBUILD_PARTS, 0.0)  # (the constructor's own build is not a step's)
     s.step(400)
     parts = s.rebuild_timing
     assert s.n_rebuilds > 10 and tuple(parts) == system.REBUILD_PARTS

@@ -33,7 +33,7 @@ TIMED_PARTS = ("integrate", "rebuild", "external", "pairs", "walls")
 
 #: the parts of a list rebuild whose wall-clock time :attr:`DEMSystem.rebuild_timing` sums [s]: the sort by cell,
 #: the permutation of the particle arrays, the list build (row fill and packing), the history carried over, and
-#: the rest (stripes, positions at the build). Their sum is the "rebuild" of :data:`TIMED_PARTS`.
+#: the rest (stripes, positions at the build). They are timed inside the "rebuild" of :data:`TIMED_PARTS`.
 REBUILD_PARTS = ("sort", "permute", "build", "carry", "other")
 
 
@@ -255,7 +255,9 @@ class DEMSystem:
 
     def rebuild(self) -> None:
         """Sort particles by cell, rebuild the half pair list and carry the contact history over."""
+        clock = wallclock.perf_counter()
         self._rebuild(permute_all=True)
+        self._tick("rebuild", clock)
 
     def _rebuild(self, permute_all: bool) -> None:
         clock = wallclock.perf_counter()
