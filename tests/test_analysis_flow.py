@@ -177,6 +177,8 @@ def test_frames_h5_round_trip(tmp_path):
     assert run.pressure_drop.shape == t.shape and run.has_bed and run.has_gas and run.has_particles
     part = load_run(tmp_path / "run" / "frames.h5", particles=False, gas_frames=slice(0, 10))
     assert part.pos is None and part.eps.shape == (10, NX, NZ) and part.particle_time.size == 31
+    still = load_run(tmp_path / "run", gas=False, particle_frames=[2, 5], velocities=False)
+    assert still.vel is None and np.array_equal(still.pos, run.pos[[2, 5]]) and run.vel.shape == run.pos.shape
     # missing groups come back as None
     _synthetic_run(tmp_path / "bare", with_bed=False, with_particles=False)
     bare = load_run(tmp_path / "bare")

@@ -150,7 +150,7 @@ def highest_tops(run_dir: Path, particle_time, t_start: float) -> np.ndarray | N
     if particle_time is None or not np.any(particle_time >= t_start):
         return None
     frames = np.flatnonzero(particle_time >= t_start)
-    run = load_run(run_dir, gas=False, particle_frames=frames)
+    run = load_run(run_dir, gas=False, particle_frames=frames, velocities=False)
     return (run.pos[:, :, 2] + 0.5 * run.diameter[None, :]).max(axis=1)
 
 

@@ -152,10 +152,12 @@ def load_run(
     particles: bool = True,
     particle_frames: slice | np.ndarray | list[int] | None = None,
     gas_frames: slice | np.ndarray | list[int] | None = None,
+    velocities: bool = True,
 ) -> RunData:
     """Load ``frames.h5`` of a run folder into a :class:`RunData`.
 
-    ``gas=False`` / ``particles=False`` skip the (large) field / particle arrays;
+    ``gas=False`` / ``particles=False`` skip the (large) field / particle arrays, ``velocities=False`` the
+    particle velocities alone (positions wanted, half the memory);
     ``particle_frames`` / ``gas_frames`` select frames (a slice or increasing
     indices) so that long runs need not fit in memory at once. Raises FileNotFoundError
     without a frame file and :class:`FrameReadError` for one that cannot be read.
@@ -165,7 +167,7 @@ def load_run(
         raise FileNotFoundError(f"no {FRAMES_FILE} in {run_dir}")
     run = RunData(run_dir=path.parent)
     try:
-        _load(path, run, gas, particles, particle_frames, gas_frames)
+        _load(path, run, gas, particles, particle_frames, gas_frames, velocities)
     except FrameReadError:
         raise
     except _READ_ERRORS as exc:
@@ -180,7 +182,7 @@ def load_run(
     return run
 
 
-def _load(path: Path, run: RunData, gas, particles, particle_frames, gas_frames) -> None:
+def _load(path: Path, run: RunData, gas, particles, particle_frames, gas_frames, velocities) -> None:
     with open_frames(path) as f:
         for attr in ("case_json", "scaled_json"):
             raw = f.attrs.get(attr)
@@ -228,7 +230,8 @@ def _load(path: Path, run: RunData, gas, particles, particle_frames, gas_frames)
             run.particle_id = _read(pg, "id")
             if particles:
                 run.pos = _read(pg, "pos", sel, rows)
-                run.vel = _read(pg, "vel", sel, rows)
+                if velocities:
+                    run.vel = _read(pg, "vel", sel, rows)
 
         bg = f.get("bed")
         if bg is not None:
