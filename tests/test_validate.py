@@ -190,14 +190,16 @@ def one_thread_and_a_bed_cache(tmp_path, monkeypatch):
     numba.set_num_threads(n)
 
 
-def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thread_and_a_bed_cache):
+def test_a_longer_window_continues_the_stored_run_bit_for_bit(tmp_path, one_thread_and_a_bed_cache, capsys):
     log = []
     kw = {"K": 1.0, "method": "fluid", "u_f": 1.2, "startup": 0.004, "bed_spec": TINY_BED, "log": log.append}
     run_a = tmp_path / "out" / "runs" / "K1_both"
     short = fluidized_run(window=0.03, run_dir=run_a, **kw)
     assert short["t_end"] >= 0.034 and short["run_legs"] == 1
     longer = fluidized_run(window=0.11, run_dir=run_a, **kw)  # continues run a from its checkpoint
-    straight = fluidized_run(window=0.11, run_dir=tmp_path / "b", **kw)
+    assert "steps/s" not in capsys.readouterr().err
+    straight = fluidized_run(window=0.11, run_dir=tmp_path / "b", progress=True, **kw)
+    assert "similarity_K1_fluid: t = 0.1140 / 0.1140 s" in capsys.readouterr().err  # the run's progress line
     assert "resumed at t = 0.034" in (run_a / "log.txt").read_text()
     assert math.isfinite(straight["dp_stderr"]) and straight["n_blocks"] >= 10
     assert longer["run_legs"] == 2 and straight["run_legs"] == 1

@@ -211,11 +211,12 @@ def window_stats(run_dir: Path, info: dict, u0: float, gas_density: float, head:
 
 
 def fluidized_run(K: float, method: str, u_f: float, window: float, startup: float, bed_spec: dict,
-                  run_dir: Path, log: Callable[[str], None]) -> dict:
+                  run_dir: Path, log: Callable[[str], None], progress: bool = False) -> dict:
     """(c), (d) for one (K, method): the fluidized run's mean dP, its error and its wall time (JSON-ready).
 
     The run lives in ``run_dir`` (checkpointed): a longer window later continues it, and a run
-    stopped by a signal continues where it stopped (:func:`fluidbed.runner.ensure_run`).
+    stopped by a signal continues where it stopped (:func:`fluidbed.runner.ensure_run`). ``progress``: the
+    run's progress line (simulated time, steps per second, time left), as ``fluidbed run`` shows it.
     """
     from ...runner import ensure_run  # looked up at each call (the tests stop a run through it)
 
@@ -225,7 +226,8 @@ def fluidized_run(K: float, method: str, u_f: float, window: float, startup: flo
     load_before, uptime_before = load_average(), uptime()
     log(f"K = {K:g} ({method}): fluidized run at U0 = {u_f:.4f} m/s to t = {t_end:.3f} s in {run_dir} "
         f"(average over {startup:g}-{t_end:.3f} s); {uptime_before}")
-    run = ensure_run(fluidized_case(K, method, u_f, t_end, bed_spec), run_dir, t_end, progress=False, figures=False)
+    run = ensure_run(fluidized_case(K, method, u_f, t_end, bed_spec), run_dir, t_end, progress=progress,
+                     figures=False)
     if not run["finished"]:
         raise ValidationStopped(run_dir, run["time"], run["stopped_by"])
     load_after, uptime_after = load_average(), uptime()

@@ -200,7 +200,7 @@ def validate_similarity(outdir: str | Path = "docs/validation/similarity", Ks: S
         result = _stored(path, settings, reuse)
         if result is None:
             result = fluidized_run(K, method, u_f, window_of(K), startup, bed_spec,
-                                   outdir / "runs" / f"K{K:g}_{label}", log)
+                                   outdir / "runs" / f"K{K:g}_{label}", log, progress=progress)
             _store(path, settings, result)
         else:
             log(f"K = {K:g} ({label}): fluidized run reused from {path}")
