@@ -23,7 +23,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from fluidbed.bed import PackedBed
+from fluidbed.bench import simulation_at
 from fluidbed.case import case_from_dict
 from fluidbed.dem.forces import body_forces, pair_forces
 from fluidbed.dem.integrate import walls_kick_drift
@@ -31,8 +31,6 @@ from fluidbed.dem.neighbors import SCAN_BLOCK, _fill_rows, build_pair_list, carr
 from fluidbed.io.checkpoint import read_checkpoint
 from fluidbed.machine import load_average, machine_info
 from fluidbed.runner import CHECKPOINT, run_folder_case
-from fluidbed.similarity import scale
-from fluidbed.simulation import Simulation
 
 
 def _median_ms(times: list[float]) -> float:
@@ -95,10 +93,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, help="write the figures as JSON")
     args = ap.parse_args()
     state = read_checkpoint(args.run / CHECKPOINT)
-    sim = Simulation(scale(case_from_dict(run_folder_case(args.run))),
-                     bed=PackedBed(state["dem_pos"], state["dem_radius"]))
-    sim.load_state_dict(state)
-    dem = sim.dem
+    dem = simulation_at(case_from_dict(run_folder_case(args.run)), state).dem
     out = {"run": str(args.run), "t_s": dem.time, "n_particles": dem.n,
            "list_entries_per_particle": dem.neighbor.shape[0] / dem.n, "load_average_start": load_average(),
            "machine": machine_info(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "ms": {}}

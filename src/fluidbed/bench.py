@@ -34,7 +34,7 @@ from .similarity import scale
 from .reporters import FrameReporter, ProgressReporter
 from .simulation import Simulation
 
-__all__ = ["bench_dem", "bench_bed", "slice_case"]
+__all__ = ["bench_dem", "bench_bed", "slice_case", "simulation_at"]
 
 BENCH_D = 4.64e-3
 BENCH_RHO = 2610.0
@@ -166,6 +166,14 @@ def _contacts(state: dict) -> int:
     return int(np.count_nonzero(gap < 0.0))
 
 
+def simulation_at(case: Case, state: dict) -> Simulation:
+    """The (unscaled) ``case`` as a :class:`Simulation` in the checkpoint ``state`` (a run folder's, or a developed
+    state of :func:`bench_bed`)."""
+    sim = Simulation(scale(case), bed=PackedBed(state["dem_pos"], state["dem_radius"]))
+    sim.load_state_dict(state)
+    return sim
+
+
 def bench_bed(case: Case, t: float = 0.2, develop: float = 2.0, source: str | Path | None = None,
               progress: bool = False) -> dict:
     """End-to-end throughput of the coupled bed in a developed bubbling state, and where the time goes.
@@ -189,9 +197,8 @@ def bench_bed(case: Case, t: float = 0.2, develop: float = 2.0, source: str | Pa
         if not (math.isfinite(develop) and 0.0 <= develop <= 1.0e3):
             raise CaseError(f"--develop = {develop}: out of range (allowed: a number >= 0 and <= 1000, in simulated s)")
         state = _developed_state(case, develop, progress)
-    scaled = scale(case)
-    sim = Simulation(scaled, bed=PackedBed(state["dem_pos"], state["dem_radius"]))
-    sim.load_state_dict(state)
+    sim = simulation_at(case, state)
+    scaled = sim.scaled
     if sim.coupling is None:
         raise CaseError(f"case {case.name}: the gas is not enabled; bench bed times the coupled bed "
                         "(bench dem times the DEM alone)")
